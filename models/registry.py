@@ -1,0 +1,224 @@
+"""The robots this package knows, and the one function that adds one to a plant.
+
+Adding a robot takes one model file in this folder and one ``RobotSpec`` entry
+in ``ROBOTS`` below; everything else reads the limits from the parsed plant.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import (
+    FixedOffsetFrame,
+    Frame,
+    JointActuator,
+    ModelInstanceIndex,
+    RevoluteJoint,
+)
+
+from singularity_osc.models.meshes import register_mesh_packages
+
+MODELS_DIR = Path(__file__).resolve().parent
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotSpec:
+    """What the registry knows of a robot beyond its model file.
+
+    Attributes:
+        name: registry key, e.g. ``"panda"``.
+        model_file: SDFormat file in ``models/``.
+        flange_frame: name of the flange frame in the model file; the task
+            frame is placed at a tool offset from it.
+        nominal_q: a regular posture inside the joint limits [rad].
+        named_poses: named postures [rad], e.g. Corke's ``qz``, ``qn``.
+        mesh_packages: ``package://`` names the model's visuals use; they are
+            registered in the parser's ``PackageMap`` (see ``meshes.py``).
+        description: one line for ``--help`` texts.
+    """
+
+    name: str
+    model_file: str
+    flange_frame: str
+    nominal_q: tuple[float, ...]
+    named_poses: Mapping[str, tuple[float, ...]]
+    mesh_packages: tuple[str, ...]
+    description: str
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotInfo:
+    """What ``add_robot`` returns: handles into the plant and the robot's data.
+
+    Joint arrays are ordered base to tip, which is also the order of the
+    robot's generalized positions and velocities in the plant (checked).
+    """
+
+    name: str
+    spec: RobotSpec
+    model_instance: ModelInstanceIndex
+    joints: tuple[RevoluteJoint, ...]
+    actuators: tuple[JointActuator, ...]
+    flange_frame: Frame
+    task_frame: Frame
+    X_FT: RigidTransform
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    v_limit: np.ndarray
+    torque_limit: np.ndarray
+    nominal_q: np.ndarray
+    named_poses: Mapping[str, np.ndarray]
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.joints)
+
+
+ROBOTS: dict[str, RobotSpec] = {}
+
+
+def register_robot(spec: RobotSpec) -> None:
+    """Adds ``spec`` to ``ROBOTS`` (a model module calls this on import)."""
+    if spec.name in ROBOTS:
+        raise ValueError(f"robot {spec.name!r} is already registered")
+    ROBOTS[spec.name] = spec
+
+
+def robot_names() -> list[str]:
+    return sorted(ROBOTS)
+
+
+def get_robot_spec(name: str) -> RobotSpec:
+    try:
+        return ROBOTS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown robot {name!r}; known robots: {', '.join(robot_names())}"
+        ) from None
+
+
+def _as_tool_transform(tool_offset) -> RigidTransform:
+    if tool_offset is None:
+        return RigidTransform()
+    if isinstance(tool_offset, RigidTransform):
+        return tool_offset
+    p = np.asarray(tool_offset, dtype=float)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(
+            f"tool_offset must be a RigidTransform or 3 finite numbers [m] "
+            f"(x, y, z in the flange frame), got {tool_offset!r}"
+        )
+    return RigidTransform(p)
+
+
+def add_robot(
+    plant: MultibodyPlant,
+    name: str,
+    *,
+    tool_offset=None,
+    parser: Parser | None = None,
+) -> RobotInfo:
+    """Adds the registered robot ``name`` to ``plant`` (not yet finalized).
+
+    The model file welds the robot's base to the world. A frame named
+    ``task`` is added to the robot's model instance at ``tool_offset`` from
+    the flange; it is the task frame every controller in this package uses.
+
+    Args:
+        plant: a ``MultibodyPlant`` that is not finalized.
+        name: a key of ``ROBOTS`` (``"panda"``, ``"puma560"``).
+        tool_offset: pose of the task frame in the flange frame, as a
+            ``RigidTransform`` or a translation (3 numbers, metres).
+        parser: a ``Parser`` for ``plant`` to use (default: a new one).
+
+    Returns:
+        A ``RobotInfo`` with the model instance, joints, frames and limits.
+
+    Raises:
+        ValueError: unknown robot name, bad tool offset, finalized plant.
+    """
+    spec = get_robot_spec(name)
+    if plant.is_finalized():
+        raise ValueError("add_robot needs a plant that is not finalized yet")
+    X_FT = _as_tool_transform(tool_offset)
+    if parser is None:
+        parser = Parser(plant)
+    if plant.geometry_source_is_registered():
+        # Only a plant with a SceneGraph loads visuals; converting or finding
+        # mesh files is not paid by kinematics-only users.
+        register_mesh_packages(parser.package_map(), spec.mesh_packages)
+    (instance,) = parser.AddModels(str(MODELS_DIR / spec.model_file))
+
+    joints = tuple(
+        plant.get_joint(j)
+        for j in plant.GetJointIndices(instance)
+        if plant.get_joint(j).num_velocities() > 0
+    )
+    if not all(isinstance(j, RevoluteJoint) for j in joints):
+        raise ValueError(f"{spec.model_file}: every moving joint must be revolute")
+    # A serial chain listed base to tip: each joint's parent is the previous
+    # joint's child. (Velocity indices exist only after Finalize; joints are
+    # numbered in this order, which the Hessian's closed form relies on.)
+    parents = [j.parent_body().index() for j in joints[1:]]
+    if parents != [j.child_body().index() for j in joints[:-1]]:
+        raise ValueError(f"{spec.model_file}: joints are not a base-to-tip chain")
+    # Per-instance actuator lookup needs a finalized plant; filter instead.
+    actuators = tuple(
+        a
+        for a in map(plant.get_joint_actuator, plant.GetJointActuatorIndices())
+        if a.model_instance() == instance
+    )
+    by_joint = {a.joint().index(): a for a in actuators}
+    if set(by_joint) != {j.index() for j in joints}:
+        raise ValueError(f"{spec.model_file}: every joint needs one actuator")
+    actuators = tuple(by_joint[j.index()] for j in joints)
+
+    flange = plant.GetFrameByName(spec.flange_frame, instance)
+    task = plant.AddFrame(FixedOffsetFrame("task", flange, X_FT, instance))
+
+    n = len(joints)
+    nominal_q = np.array(spec.nominal_q, dtype=float)
+    if nominal_q.shape != (n,):
+        raise ValueError(f"{name}: nominal_q must have {n} entries")
+    return RobotInfo(
+        name=name,
+        spec=spec,
+        model_instance=instance,
+        joints=joints,
+        actuators=actuators,
+        flange_frame=flange,
+        task_frame=task,
+        X_FT=X_FT,
+        q_lower=np.array([j.position_lower_limits()[0] for j in joints]),
+        q_upper=np.array([j.position_upper_limits()[0] for j in joints]),
+        v_limit=np.array([j.velocity_upper_limits()[0] for j in joints]),
+        torque_limit=np.array([a.effort_limit() for a in actuators]),
+        nominal_q=nominal_q,
+        named_poses={k: np.array(v, dtype=float) for k, v in spec.named_poses.items()},
+    )
+
+
+def make_robot_plant(
+    name: str, *, tool_offset=None, time_step: float = 0.0
+) -> tuple[MultibodyPlant, RobotInfo]:
+    """A finalized plant holding only the robot ``name`` (no SceneGraph).
+
+    This is the controller's own model of the robot: every generalized
+    velocity of the plant is one of the robot's joints.
+    """
+    plant = MultibodyPlant(time_step=time_step)
+    info = add_robot(plant, name, tool_offset=tool_offset)
+    plant.Finalize()
+    # Controllers index joints, velocities and actuators alike.
+    n = info.num_joints
+    if [j.velocity_start() for j in info.joints] != list(
+        range(n)
+    ) or not np.array_equal(plant.MakeActuationMatrix(), np.eye(n)):
+        raise ValueError(f"{name}: joints, velocities and actuators are not aligned")
+    return plant, info

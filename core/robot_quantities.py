@@ -1,0 +1,113 @@
+"""Every configuration-dependent quantity the controller needs, computed once.
+
+``compute_robot_quantities`` evaluates them from a plant context in one pass;
+``RobotQuantities`` carries them to the classifier, the strategies and the
+torque law, none of which recomputes any of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import scipy.linalg
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame
+from pydrake.systems.framework import Context
+
+from singularity_osc.core import kinematics
+from singularity_osc.core.hessian import kinematic_hessian
+from singularity_osc.core.inertia import inverse_task_inertia, lambda_per_direction
+
+
+@dataclasses.dataclass(eq=False)
+class RobotQuantities:
+    """Configuration-dependent quantities at one control tick (read-only).
+
+    Task vectors and Jacobian rows are ``[v; w]`` in world
+    (``core.conventions``); n is the number of joints.
+
+    Attributes:
+        q, v: joint positions [rad] and velocities [rad/s] (n).
+        X_WT: pose of the task frame in world.
+        V_WT: task-frame velocity ``J v`` (6).
+        J: geometric task Jacobian (6 x n).
+        Jdot_v: ``Jdot v`` (6).
+        A: joint-space mass matrix (n x n).
+        A_cholesky: lower Cholesky factor L of A (A = L L^T).
+        A_inv: ``A^-1`` (n x n), from the Cholesky factor.
+        g: gravity torque of eq. (2) (n), the torque that holds the robot.
+        b: Coriolis and centrifugal torque ``C(q, v) v`` (n).
+        H: kinematic Hessian ``H[a, j, k] = dJ[a, j]/dq[k]`` (6 x n x n).
+        U, sigma, V: SVD ``J = U diag(sigma) V[:, :6]^T``; U is 6 x 6, sigma
+            (6) decreasing, V is n x n (for n > 6 its last columns span the
+            null space of J).
+        Lambda_inv: inverse task inertia ``J A^-1 J^T`` (6 x 6).
+        lambda_dir: ``lambda_i = sigma_i^2 v_i^T A^-1 v_i`` (6), the inverse
+            inertia along ``u_i``.
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    X_WT: RigidTransform
+    V_WT: np.ndarray
+    J: np.ndarray
+    Jdot_v: np.ndarray
+    A: np.ndarray
+    A_cholesky: np.ndarray
+    A_inv: np.ndarray
+    g: np.ndarray
+    b: np.ndarray
+    H: np.ndarray
+    U: np.ndarray
+    sigma: np.ndarray
+    V: np.ndarray
+    Lambda_inv: np.ndarray
+    lambda_dir: np.ndarray
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.q)
+
+
+def compute_robot_quantities(
+    plant: MultibodyPlant, context: Context, frame: Frame
+) -> RobotQuantities:
+    """Evaluates every field of ``RobotQuantities`` at the state in ``context``.
+
+    Args:
+        plant: the robot's plant (every velocity belongs to the robot).
+        context: a context of ``plant`` with positions and velocities set.
+        frame: the task frame.
+    """
+    q = plant.GetPositions(context)
+    v = plant.GetVelocities(context)
+    J = kinematics.task_jacobian(plant, context, frame)
+    A = kinematics.mass_matrix(plant, context)
+    L = np.linalg.cholesky(A)
+    L_inv = scipy.linalg.solve_triangular(
+        L, np.eye(len(v)), lower=True, check_finite=False
+    )
+    A_inv = L_inv.T @ L_inv
+    U, sigma, Vt = np.linalg.svd(J)
+    V = Vt.T
+    return RobotQuantities(
+        q=q,
+        v=v,
+        X_WT=kinematics.task_pose(plant, context, frame),
+        V_WT=J @ v,
+        J=J,
+        Jdot_v=kinematics.task_bias_acceleration(plant, context, frame),
+        A=A,
+        A_cholesky=L,
+        A_inv=A_inv,
+        g=kinematics.gravity_torque(plant, context),
+        b=kinematics.coriolis_torque(plant, context),
+        H=kinematic_hessian(J),
+        U=U,
+        sigma=sigma,
+        V=V,
+        Lambda_inv=inverse_task_inertia(J, A_inv),
+        lambda_dir=lambda_per_direction(sigma, V, A_inv),
+    )

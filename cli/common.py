@@ -1,0 +1,49 @@
+"""Argument parsing shared by the sub-commands."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+
+from singularity_osc.models import RobotInfo, robot_names
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+def parse_numbers(text: str, option: str, count: int | None = None) -> np.ndarray:
+    """``"0.1,-2,3e-1"`` -> array; a clear error names ``option``."""
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    try:
+        values = np.array([float(p) for p in parts])
+    except ValueError:
+        raise CliError(
+            f"{option} expects comma-separated numbers, got {text!r}"
+        ) from None
+    if not all(math.isfinite(x) for x in values):
+        raise CliError(f"{option} values must be finite, got {text!r}")
+    if count is not None and len(values) != count:
+        raise CliError(f"{option} needs {count} values, got {len(values)}: {text!r}")
+    return values
+
+
+def check_robot_name(name: str) -> str:
+    if name not in robot_names():
+        raise CliError(
+            f"unknown robot {name!r}; choose from {', '.join(robot_names())}"
+        )
+    return name
+
+
+def warn_outside_limits(info: RobotInfo, q: np.ndarray) -> None:
+    """Prints one warning line per joint outside its position limits."""
+    for i, joint in enumerate(info.joints):
+        if not info.q_lower[i] <= q[i] <= info.q_upper[i]:
+            print(
+                f"warning: q[{i}] = {q[i]:.6g} is outside the limits of "
+                f"{joint.name()} [{info.q_lower[i]:.6g}, {info.q_upper[i]:.6g}]",
+                file=sys.stderr,
+            )

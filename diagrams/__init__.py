@@ -1,0 +1,1 @@
+"""Builders that wire the systems and a plant into Drake ``Diagram`` s."""

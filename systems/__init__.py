@@ -1,0 +1,1 @@
+"""pydrake ``LeafSystem`` s: each a thin shell around functions in ``core``."""

@@ -13,7 +13,10 @@ import numpy as np
 
 from singularity_osc.core import kinematics
 from singularity_osc.core.hessian import kinematic_hessian
-from singularity_osc.core.robot_quantities import compute_robot_quantities
+from singularity_osc.core.robot_quantities import (
+    compute_robot_quantities,
+    singular_value_decomposition,
+)
 from singularity_osc.models import make_robot_plant, robot_names
 
 
@@ -66,7 +69,7 @@ def kinematics_rows(robot: str, calls: int, seed: int = 0) -> list[dict]:
         "set_positions+jacobian": (jacobian, [(q,) for q in qs]),
         "set_positions+mass_matrix": (mass, [(q,) for q in qs]),
         "hessian(J)": (kinematic_hessian, Js),
-        "svd(J)": (np.linalg.svd, Js),
+        "svd(J)": (singular_value_decomposition, Js),
         "set_positions+all_quantities": (quantities, [(q,) for q in qs]),
     }
     rows = []

@@ -28,4 +28,4 @@ def lambda_per_direction(
     """``lambda_i = sigma_i^2 v_i^T A^-1 v_i`` for each of the ``len(sigma)``
     singular directions (V's columns are the right singular vectors)."""
     Vm = V[:, : len(sigma)]
-    return sigma**2 * np.sum(Vm * (A_inv @ Vm), axis=0)
+    return sigma**2 * np.einsum("ji,ji->i", Vm, A_inv @ Vm)

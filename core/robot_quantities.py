@@ -8,13 +8,14 @@ torque law, none of which recomputes any of them.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
-import scipy.linalg
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import Context
+from scipy.linalg import lapack
 
 from singularity_osc.core import kinematics
 from singularity_osc.core.hessian import kinematic_hessian
@@ -36,7 +37,7 @@ class RobotQuantities:
         Jdot_v: ``Jdot v`` (6).
         A: joint-space mass matrix (n x n).
         A_cholesky: lower Cholesky factor L of A (A = L L^T).
-        A_inv: ``A^-1`` (n x n), from the Cholesky factor.
+        A_inv: ``A^-1`` (n x n), from the Cholesky factor (symmetric).
         g: gravity torque of eq. (2) (n), the torque that holds the robot.
         b: Coriolis and centrifugal torque ``C(q, v) v`` (n).
         H: kinematic Hessian ``H[a, j, k] = dJ[a, j]/dq[k]`` (6 x n x n).
@@ -71,8 +72,47 @@ class RobotQuantities:
         return len(self.q)
 
 
+@functools.lru_cache(maxsize=8)
+def _lower_mask(n: int) -> np.ndarray:
+    return np.tril(np.ones((n, n), dtype=bool))
+
+
+def cholesky_and_inverse(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower Cholesky factor L of A (A = L L^T) and A^-1, by LAPACK potrf/potri.
+
+    Called directly because numpy's per-call overhead dominates at n = 7
+    (``singularity-osc bench``: 7 us here against 20 us for
+    ``cholesky`` + ``solve_triangular``).
+
+    Raises:
+        ValueError: A is not symmetric positive definite.
+    """
+    L, info = lapack.dpotrf(A, lower=1, clean=1)
+    if info != 0:
+        raise ValueError(f"the mass matrix is not positive definite (potrf {info})")
+    lower_inv, info = lapack.dpotri(L, lower=1)
+    if info != 0:
+        raise ValueError(f"the mass matrix is singular (potri {info})")
+    return L, np.where(_lower_mask(len(A)), lower_inv, lower_inv.T)
+
+
+def singular_value_decomposition(J: np.ndarray):
+    """``U, sigma, V`` with ``J = U diag(sigma) V[:, :6]^T``, V square.
+
+    LAPACK gesdd directly (half the cost of ``np.linalg.svd`` on 6 x 7);
+    falls back to numpy's driver if gesdd does not converge.
+    """
+    U, sigma, Vt, info = lapack.dgesdd(J, compute_uv=1, full_matrices=1)
+    if info != 0:
+        U, sigma, Vt = np.linalg.svd(J)
+    return U, sigma, Vt.T
+
+
 def compute_robot_quantities(
-    plant: MultibodyPlant, context: Context, frame: Frame
+    plant: MultibodyPlant,
+    context: Context,
+    frame: Frame,
+    state: np.ndarray | None = None,
 ) -> RobotQuantities:
     """Evaluates every field of ``RobotQuantities`` at the state in ``context``.
 
@@ -80,18 +120,18 @@ def compute_robot_quantities(
         plant: the robot's plant (every velocity belongs to the robot).
         context: a context of ``plant`` with positions and velocities set.
         frame: the task frame.
+        state: ``[q; v]`` already set in ``context``, if the caller has it
+            (saves reading it back).
     """
-    q = plant.GetPositions(context)
-    v = plant.GetVelocities(context)
+    if state is None:
+        q, v = plant.GetPositions(context), plant.GetVelocities(context)
+    else:
+        n = plant.num_positions()
+        q, v = state[:n], state[n:]
     J = kinematics.task_jacobian(plant, context, frame)
     A = kinematics.mass_matrix(plant, context)
-    L = np.linalg.cholesky(A)
-    L_inv = scipy.linalg.solve_triangular(
-        L, np.eye(len(v)), lower=True, check_finite=False
-    )
-    A_inv = L_inv.T @ L_inv
-    U, sigma, Vt = np.linalg.svd(J)
-    V = Vt.T
+    L, A_inv = cholesky_and_inverse(A)
+    U, sigma, V = singular_value_decomposition(J)
     return RobotQuantities(
         q=q,
         v=v,

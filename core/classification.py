@@ -1,0 +1,523 @@
+"""Singular neighbourhood, task split and Type 1 / Type 2 classification.
+
+Paper section 2.1 (eqs. 5-11) and reading notes sections 1-3, as plain
+functions on arrays. ``classify`` takes one tick's SVD and Hessian and the
+previous tick's directions (for hysteresis, sign alignment, stable slots and
+warm starts) and returns the singular directions with their types.
+
+Decisions (each tested in ``tests/test_classification.py``):
+
+- Neighbourhood: direction i (a left singular vector ``u_i``) is singular when
+  ``lambda_i = u_i^T Lambda^-1 u_i <= lambda_min`` (reading notes section 1).
+  A direction that overlaps last tick's singular subspace (squared projection
+  above 1/2) stays singular until ``lambda_i > lambda_min (1 + hysteresis)``,
+  so that the set does not chatter at the border.
+- Type: ``d_s = u_s^T (v_s^T H v_s)`` (eq. 7); Type 2 when ``|d_s| <= d_min``.
+- Degenerate singular values (relative gap below ``degeneracy_gap``, measured
+  against ``sigma_1``) are classified by the search of ``core.degenerate``
+  (paired form): Type 2 first, then Type 1.
+- Zero singular values (below ``zero_tolerance * sigma_1``) form one cluster
+  classified with the unpaired form (``u_s`` from a virtual displacement).
+  For a redundant arm (n > 6) its joint basis also holds the n - 6 null-space
+  columns of V: at an exact singularity ``ker J`` is larger than the number of
+  lost task directions and the SVD's ``v_s`` is an arbitrary vector of it. The
+  lost directions then take, one by one, the joint direction that maximises
+  the displacement (the largest ``|eigenvalue|`` of the second-order form
+  restricted to ``ker J``, reading notes section 2); this gives the same
+  verdict at the singularity as near it, where ``v_s`` is unique. If even the
+  maximum is below ``d_min`` the remaining directions are Type 2, and their
+  ``v_s`` is taken from the kernel as close as possible to last tick's.
+- Signs: a direction's ``(u, v)`` are flipped to agree with the direction in
+  the same slot last tick (``v`` first; independently for ``u`` and ``v`` at
+  zero singular value, where J does not pair them); without a previous tick,
+  the largest entry of ``v`` is made positive (``u`` follows J, or the
+  virtual displacement at zero). ``|d_s|``, the type and ``grad sigma`` are
+  sign-invariant; ``u``, ``v``, ``d_s`` are aligned.
+- Slots: each direction keeps the slot (0-5) of the previous direction it
+  overlaps most (``|u.u'| + |v.v'|``), so that strategies with memory can
+  follow it; new directions take the lowest free slot.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from singularity_osc.core.degenerate import (
+    SearchOptions,
+    complement,
+    displacement_forms,
+    paired_displacement,
+    search,
+    unpaired_displacement,
+)
+
+TYPE1 = 1
+TYPE2 = 2
+NUM_TASK_DIRECTIONS = 6
+
+
+def _check_positive(name: str, value: float) -> None:
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"ClassifierParams.{name} must be positive, got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ClassifierParams:
+    """Thresholds of the classifier (validated on construction).
+
+    Attributes:
+        lambda_min: neighbourhood threshold on ``lambda_i`` (units of
+            ``Lambda^-1``: 1/kg along translations, 1/(kg m^2) along
+            rotations, mixed in between). 0.01 puts the Panda's outstretched
+            border at sigma_6 ~ 0.025 and the PUMA's elbow border at
+            sigma_6 ~ 0.08 (``singularity-osc inspect``).
+        d_min: Type 2 when ``|d_s| <= d_min`` (d_s mixes metres and radians,
+            reading notes section 2: measured |d_s| 0.05-0.13 for the Type 1
+            and < 1e-8 for the Type 2 families of both robots).
+        hysteresis: relative margin on ``lambda_min`` for leaving.
+        degeneracy_gap: singular values closer than ``degeneracy_gap *
+            sigma_1`` are degenerate.
+        zero_tolerance: singular values below ``zero_tolerance * sigma_1``
+            are zero (J no longer pairs u and v).
+        search: COBYLA settings of the degenerate search.
+        warm_start_overlap: warm-start a search from last tick's direction
+            when the current basis holds it to at least this norm.
+    """
+
+    lambda_min: float = 0.01
+    d_min: float = 0.01
+    hysteresis: float = 0.2
+    degeneracy_gap: float = 1e-3
+    zero_tolerance: float = 1e-6
+    search: SearchOptions = dataclasses.field(default_factory=SearchOptions)
+    warm_start_overlap: float = 0.99
+
+    def __post_init__(self):
+        for name in ("lambda_min", "d_min", "degeneracy_gap", "zero_tolerance"):
+            _check_positive(name, getattr(self, name))
+        if not (np.isfinite(self.hysteresis) and self.hysteresis >= 0):
+            raise ValueError(
+                f"ClassifierParams.hysteresis must be >= 0, got {self.hysteresis!r}"
+            )
+        if not 0 < self.warm_start_overlap <= 1:
+            raise ValueError(
+                "ClassifierParams.warm_start_overlap must be in (0, 1], got "
+                f"{self.warm_start_overlap!r}"
+            )
+        s = self.search
+        for name in ("rhobeg", "warm_rhobeg", "tolerance"):
+            _check_positive(f"search.{name}", getattr(s, name))
+        if int(s.max_iterations) < 1:
+            raise ValueError("ClassifierParams.search.max_iterations must be >= 1")
+
+
+@dataclasses.dataclass(eq=False)
+class SingularDirection:
+    """One singular direction of the task.
+
+    Attributes:
+        slot: stable index (0-5) that follows the direction across ticks.
+        kind: ``TYPE1`` or ``TYPE2``.
+        sigma: its singular value ``u^T J v``.
+        lam: ``lambda = u^T Lambda^-1 u``.
+        d_s: ``u^T (v^T H v)`` (eq. 7), sign aligned with ``u``, ``v``.
+        u: unit task direction (6, ``[v; w]``), the lost direction.
+        v: unit joint direction (n), the singular joint space basis vector.
+        grad_sigma: ``u^T H v`` (n), the gradient of sigma (eq. 15).
+        degenerate: found by the search of ``core.degenerate``.
+        at_zero: its singular value is zero (u from a virtual displacement).
+    """
+
+    slot: int
+    kind: int
+    sigma: float
+    lam: float
+    d_s: float
+    u: np.ndarray
+    v: np.ndarray
+    grad_sigma: np.ndarray
+    degenerate: bool = False
+    at_zero: bool = False
+
+
+@dataclasses.dataclass(eq=False)
+class Classification:
+    """``classify``'s answer at one tick.
+
+    Attributes:
+        sigma: (6) singular values of J, decreasing.
+        lambda_dir: (6) ``lambda_i`` of the SVD directions.
+        singular_mask: (6) bool, per SVD direction (column of U), whether it
+            is in the singular set.
+        directions: the singular directions, ordered by slot.
+        lambda_min: the neighbourhood threshold used (the Type 1 strategy
+            scales its speed by ``lambda / lambda_min``, eq. 17).
+    """
+
+    sigma: np.ndarray
+    lambda_dir: np.ndarray
+    singular_mask: np.ndarray
+    directions: tuple[SingularDirection, ...]
+    lambda_min: float
+
+    @property
+    def in_neighbourhood(self) -> bool:
+        return bool(self.directions)
+
+
+def singular_mask(
+    lambda_dir: np.ndarray,
+    U: np.ndarray,
+    params: ClassifierParams,
+    previous: Sequence[SingularDirection] = (),
+) -> np.ndarray:
+    """Which SVD directions are singular: ``lambda_i <= lambda_min``, with the
+    hysteresis of the module docstring."""
+    threshold = np.full(len(lambda_dir), params.lambda_min)
+    if previous:
+        U_prev = np.column_stack([d.u for d in previous])
+        overlap = np.sum((U_prev.T @ U) ** 2, axis=0)
+        threshold[overlap > 0.5] *= 1.0 + params.hysteresis
+    return lambda_dir <= threshold
+
+
+def group_singular_values(
+    sigma: np.ndarray, mask: np.ndarray, params: ClassifierParams
+) -> tuple[list[int], list[list[int]]]:
+    """Splits the singular set into the zero singular values and clusters of
+    (near-)equal non-zero ones.
+
+    Returns:
+        (indices of zero singular values, list of clusters of indices), each
+        cluster sorted by decreasing sigma; a cluster of one is simple.
+    """
+    scale = max(float(sigma[0]), np.finfo(float).tiny)
+    indices = np.flatnonzero(mask)
+    zero = [int(i) for i in indices if sigma[i] <= params.zero_tolerance * scale]
+    rest = sorted((int(i) for i in indices if i not in zero), key=lambda i: sigma[i])
+    clusters: list[list[int]] = []
+    for i in rest:
+        if clusters and sigma[i] - sigma[clusters[-1][-1]] <= (
+            params.degeneracy_gap * scale
+        ):
+            clusters[-1].append(i)
+        else:
+            clusters.append([i])
+    return zero, [sorted(c, key=lambda i: -sigma[i]) for c in clusters]
+
+
+@dataclasses.dataclass
+class _Found:
+    """A classified direction before slots and signs are assigned."""
+
+    kind: int
+    u: np.ndarray
+    v: np.ndarray
+    degenerate: bool
+    at_zero: bool
+
+
+def contract_task(u: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """``sum_a u_a H[a]`` (n x n): the Hessian seen along task direction u."""
+    n = H.shape[1]
+    return (u @ H.reshape(6, n * n)).reshape(n, n)
+
+
+def _kind(d: float, params: ClassifierParams) -> int:
+    return TYPE2 if abs(d) <= params.d_min else TYPE1
+
+
+def _warm(
+    basis: np.ndarray, hints: Sequence[np.ndarray], params: ClassifierParams
+) -> np.ndarray | None:
+    """Last tick's joint direction expressed in ``basis``, if it lies in it."""
+    best = None
+    for h in hints:
+        x = basis.T @ h
+        norm = np.sqrt(x @ x)
+        if norm >= params.warm_start_overlap and (best is None or norm > best[0]):
+            best = (norm, x / norm)
+    return None if best is None else best[1]
+
+
+def _classify_paired_cluster(
+    H: np.ndarray,
+    U_d: np.ndarray,
+    V_d: np.ndarray,
+    params: ClassifierParams,
+    hints: dict[int, list[np.ndarray]],
+) -> list[_Found]:
+    """Equal non-zero singular values (eq. 8): Type 2 first, then Type 1."""
+    found = []
+    maximise = False
+    while V_d.shape[1] > 0:
+        A = displacement_forms(H, U_d, V_d)
+        kind = TYPE1 if maximise else TYPE2
+        x = search(
+            A,
+            paired=True,
+            maximise=maximise,
+            options=params.search,
+            warm_start=_warm(V_d, hints.get(kind, ()), params),
+        )
+        d = paired_displacement(A, x)
+        if not maximise and abs(d) > params.d_min:
+            maximise = True  # no Type 2 left: search the Type 1 directions
+            continue
+        found.append(_Found(_kind(d, params), U_d @ x, V_d @ x, True, False))
+        Q = complement(x)
+        U_d, V_d = U_d @ Q, V_d @ Q
+    return found
+
+
+def _orthonormal_in(basis: np.ndarray, candidates: Sequence[np.ndarray], count: int):
+    """``count`` orthonormal vectors of span(basis), each as close as possible
+    (in order) to the candidates, completed by the basis itself."""
+    chosen: list[np.ndarray] = []
+    pool = [*candidates, *basis.T]
+    for c in pool:
+        if len(chosen) == count:
+            break
+        w = basis @ (basis.T @ c)
+        for e in chosen:
+            w = w - (e @ w) * e
+        norm = np.linalg.norm(w)
+        if norm > 1e-6:
+            chosen.append(w / norm)
+    return chosen
+
+
+def _classify_zero_cluster(
+    H: np.ndarray,
+    U_0: np.ndarray,
+    V_0: np.ndarray,
+    params: ClassifierParams,
+    hints: dict[int, list[np.ndarray]],
+) -> list[_Found]:
+    """Zero singular values: u from the virtual displacement along v.
+
+    U_0 (6 x m) spans the lost task directions, V_0 (n x p, p >= m) the
+    kernel of J.
+    """
+    m, p = U_0.shape[1], V_0.shape[1]
+    if m == p == 1:  # one zero singular value: nothing to search
+        u, v = U_0[:, 0], V_0[:, 0]
+        d = float(v @ contract_task(u, H) @ v)
+        return [_Found(_kind(d, params), u if d >= 0 else -u, v, False, True)]
+    type2_v: list[np.ndarray] = []
+    if p == m:
+        # Eq. (8), Type 2 first; their u are what Type 1 leaves of U_0.
+        while V_0.shape[1] > 0:
+            A = displacement_forms(H, U_0, V_0)
+            x = search(
+                A,
+                paired=False,
+                maximise=False,
+                options=params.search,
+                warm_start=_warm(V_0, hints.get(TYPE2, ()), params),
+            )
+            if np.linalg.norm(unpaired_displacement(A, x)) > params.d_min:
+                break
+            type2_v.append(V_0 @ x)
+            V_0 = V_0 @ complement(x)
+    found = []
+    U_left = U_0
+    # Type 1 by maximisation. With a redundant kernel (p > m) this also picks,
+    # among the kernel directions, the ones the lost directions belong to.
+    while U_left.shape[1] > len(type2_v) and V_0.shape[1] > 0:
+        A = displacement_forms(H, U_left, V_0)
+        x = search(
+            A,
+            paired=False,
+            maximise=True,
+            options=params.search,
+            warm_start=_warm(V_0, hints.get(TYPE1, ()), params),
+        )
+        D = unpaired_displacement(A, x)
+        norm = np.linalg.norm(D)
+        if norm <= params.d_min:
+            break  # the rest are Type 2
+        u = U_left @ (D / norm)
+        found.append(_Found(TYPE1, u, V_0 @ x, p > 1, True))
+        V_0 = V_0 @ complement(x)
+        U_left = U_left @ complement(D / norm)
+    remaining = U_left.shape[1]
+    if len(type2_v) < remaining:
+        # Redundant kernel, all remaining Type 2: v as close to last tick's.
+        type2_v += _orthonormal_in(V_0, hints.get(TYPE2, []), remaining - len(type2_v))
+    for k in range(remaining):
+        found.append(_Found(TYPE2, U_left[:, k], type2_v[k], p > 1, True))
+    return found
+
+
+def _canonical_sign(x: np.ndarray) -> float:
+    return 1.0 if x[np.argmax(np.abs(x))] >= 0 else -1.0
+
+
+def _assign_slots(
+    found: list[_Found], previous: Sequence[SingularDirection]
+) -> list[tuple[_Found, SingularDirection | None, int]]:
+    """Greedy matching of new directions to last tick's slots."""
+    pairs = []
+    if previous:
+        scores = np.array(
+            [[abs(f.u @ p.u) + abs(f.v @ p.v) for p in previous] for f in found]
+        ).reshape(len(found), len(previous))
+        for flat in np.argsort(-scores, axis=None):
+            i, k = divmod(int(flat), len(previous))
+            if scores[i, k] < 0.5:
+                break
+            if any(i == a for a, _ in pairs) or any(k == b for _, b in pairs):
+                continue
+            pairs.append((i, k))
+    matched = dict(pairs)
+    used = {previous[k].slot for k in matched.values()}
+    free = (s for s in range(NUM_TASK_DIRECTIONS) if s not in used)
+    out = []
+    for i, f in enumerate(found):
+        if i in matched:
+            prev = previous[matched[i]]
+            out.append((f, prev, prev.slot))
+        else:
+            out.append((f, None, next(free)))
+    return out
+
+
+def _finish(
+    f: _Found,
+    prev: SingularDirection | None,
+    slot: int,
+    J: np.ndarray,
+    H: np.ndarray,
+    Lambda_inv: np.ndarray,
+) -> SingularDirection:
+    """Aligns signs and evaluates sigma, lambda, d_s and grad sigma."""
+    u, v = f.u, f.v
+    if f.at_zero:
+        # J does not pair u and v here: align each on its own.
+        if prev is not None:
+            su = 1.0 if u @ prev.u >= 0 else -1.0
+            sv = 1.0 if v @ prev.v >= 0 else -1.0
+        else:
+            su = 1.0 if f.kind == TYPE1 else _canonical_sign(u)
+            sv = _canonical_sign(v)
+        u, v = su * u, sv * v
+    else:
+        if prev is not None:
+            dv = v @ prev.v
+            s = 1.0 if (dv if abs(dv) > 0.1 else u @ prev.u) >= 0 else -1.0
+        else:
+            s = _canonical_sign(v)
+        u, v = s * u, s * v
+    uH = contract_task(u, H)
+    return SingularDirection(
+        slot=slot,
+        kind=f.kind,
+        sigma=float(u @ J @ v),
+        lam=max(0.0, float(u @ Lambda_inv @ u)),
+        d_s=float(v @ uH @ v),
+        u=u,
+        v=v,
+        grad_sigma=v @ uH,
+        degenerate=f.degenerate,
+        at_zero=f.at_zero,
+    )
+
+
+def classify(
+    *,
+    J: np.ndarray,
+    H: np.ndarray,
+    U: np.ndarray,
+    sigma: np.ndarray,
+    V: np.ndarray,
+    Lambda_inv: np.ndarray,
+    lambda_dir: np.ndarray,
+    params: ClassifierParams,
+    previous: Sequence[SingularDirection] = (),
+) -> Classification:
+    """Neighbourhood test, SVD split and classification at one tick.
+
+    Args:
+        J, H: task Jacobian (6 x n) and kinematic Hessian (6 x n x n).
+        U, sigma, V: SVD of J (``core.robot_quantities``), sigma decreasing.
+        Lambda_inv, lambda_dir: ``J A^-1 J^T`` and ``lambda_i``.
+        params: thresholds.
+        previous: last tick's directions (empty at the first tick).
+    """
+    mask = singular_mask(lambda_dir, U, params, previous)
+    if not mask.any():
+        return Classification(sigma, lambda_dir, mask, (), params.lambda_min)
+    zero, clusters = group_singular_values(sigma, mask, params)
+    hints: dict[int, list[np.ndarray]] = {TYPE1: [], TYPE2: []}
+    for d in previous:
+        hints[d.kind].append(d.v)
+    found: list[_Found] = []
+    for cluster in clusters:
+        if len(cluster) == 1:
+            i = cluster[0]
+            u, v = U[:, i], V[:, i]
+            d = float(v @ contract_task(u, H) @ v)
+            found.append(_Found(_kind(d, params), u, v, False, False))
+        else:
+            found += _classify_paired_cluster(
+                H, U[:, cluster], V[:, cluster], params, hints
+            )
+    if zero:
+        null = list(range(NUM_TASK_DIRECTIONS, V.shape[1]))
+        found += _classify_zero_cluster(H, U[:, zero], V[:, zero + null], params, hints)
+    directions = [
+        _finish(f, prev, slot, J, H, Lambda_inv)
+        for f, prev, slot in _assign_slots(found, previous)
+    ]
+    directions.sort(key=lambda d: d.slot)
+    return Classification(sigma, lambda_dir, mask, tuple(directions), params.lambda_min)
+
+
+@dataclasses.dataclass(eq=False)
+class TaskSplit:
+    """The non-singular / singular split of the task (eqs. 5-6).
+
+    Attributes:
+        U_ns (6 x k), U_s (6 x m), V_s (n x m): non-singular and singular task
+            directions and the singular joint directions (aligned, by slot).
+        J_ns: ``U_ns^T J`` (k x n).
+        Lambda_ns: ``(J_ns A^-1 J_ns^T)^-1`` (k x k).
+        Jbar_ns: dynamically consistent inverse ``A^-1 J_ns^T Lambda_ns``.
+        N_ns: ``I - Jbar_ns J_ns`` (n x n), its null-space projector (eq. 6).
+    """
+
+    U_ns: np.ndarray
+    U_s: np.ndarray
+    V_s: np.ndarray
+    J_ns: np.ndarray
+    Lambda_ns: np.ndarray
+    Jbar_ns: np.ndarray
+    N_ns: np.ndarray
+
+
+def task_split(
+    classification: Classification,
+    U: np.ndarray,
+    J: np.ndarray,
+    A_inv: np.ndarray,
+    Lambda_inv: np.ndarray,
+) -> TaskSplit:
+    """Eq. (6) for the singular set of ``classification``.
+
+    The non-singular directions are the SVD columns outside the singular set;
+    the singular ones span the same subspace as the mask's columns (searches
+    rotate only inside it), so the two stay orthogonal.
+    """
+    U_ns = U[:, ~classification.singular_mask]
+    dirs = classification.directions
+    U_s = np.column_stack([d.u for d in dirs]) if dirs else np.zeros((6, 0))
+    V_s = np.column_stack([d.v for d in dirs]) if dirs else np.zeros((len(A_inv), 0))
+    J_ns = U_ns.T @ J
+    Lambda_ns = np.linalg.inv(U_ns.T @ Lambda_inv @ U_ns)
+    Jbar_ns = A_inv @ J_ns.T @ Lambda_ns
+    N_ns = np.eye(len(A_inv)) - Jbar_ns @ J_ns
+    return TaskSplit(U_ns, U_s, V_s, J_ns, Lambda_ns, Jbar_ns, N_ns)

@@ -1,0 +1,212 @@
+"""The search in a degenerate singular basis (paper section 2.1.1, eqs. 8-11).
+
+When several singular values of the singular set coincide, LAPACK returns an
+arbitrary orthonormal basis of their subspace, so a Type 1 and a Type 2
+direction can come out mixed. The search finds, inside the basis, the unit
+coefficient vectors ``x`` of the Type 2 directions first (minimising the
+squared second-order displacement, eq. 8), then of the Type 1 directions
+(maximising it), deflating the basis after each.
+
+Two forms of the displacement are used:
+
+- *paired* (equal non-zero singular values): ``J V_d = sigma U_d``, so the
+  task and joint directions share ``x``: ``u(x) = U_d x``, ``v(x) = V_d x``
+  and ``d(x) = u(x)^T (v(x)^T H v(x)) = sum_j x_j x^T A_j x`` (eq. 10 with
+  ``A_j = V_d^T (sum_i (U_d)_ij H_i) V_d``);
+- *unpaired* (zero singular values): J pairs nothing, and ``u`` is the
+  direction of the task displacement that a small virtual displacement along
+  ``v(x)`` produces inside the lost directions ``U_d``:
+  ``D(x) = U_d^T (v(x)^T H v(x)) = [x^T A_j x]_j``, ``u(x) = U_d D / |D|`` and
+  ``d(x) = |D(x)|``. Its square is the upper bound (9)-(10), attained.
+
+Both start from the eigenvector of ``sum_j A_j^2`` (eq. 11) with the smallest
+eigenvalue (Type 2 search) or the largest (Type 1 search), or from a warm
+start, and are solved with COBYLA on the unit sphere (the objective is
+evaluated at ``x / |x|``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy.optimize import minimize
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchOptions:
+    """COBYLA settings of the degenerate search.
+
+    Attributes:
+        rhobeg: initial trust-region radius from the eq. (11) start.
+        warm_rhobeg: initial radius from a warm start (previous tick).
+        tolerance: final trust-region radius (COBYLA's ``tol``).
+        max_iterations: objective evaluations per search.
+    """
+
+    rhobeg: float = 0.5
+    warm_rhobeg: float = 0.05
+    tolerance: float = 1e-7
+    max_iterations: int = 200
+
+
+def displacement_forms(H: np.ndarray, U_d: np.ndarray, V_d: np.ndarray) -> np.ndarray:
+    """``A_j = V_d^T sym(sum_i (U_d)_ij H_i) V_d`` for each column j of U_d.
+
+    Returns:
+        (m, p, p) array, m = U_d columns, p = V_d columns.
+    """
+    n = H.shape[1]
+    S = (U_d.T @ H.reshape(6, n * n)).reshape(-1, n, n)  # sum_i U_d[i, j] H[i]
+    A = V_d.T @ S @ V_d
+    return 0.5 * (A + A.transpose(0, 2, 1))
+
+
+def paired_displacement(A: np.ndarray, x: np.ndarray) -> float:
+    """``d(x) = sum_j x_j x^T A_j x`` (eq. 7 in the paired basis)."""
+    return float(((A @ x) @ x) @ x)
+
+
+def unpaired_displacement(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``D(x) = [x^T A_j x]_j``: the displacement inside the lost directions."""
+    return (A @ x) @ x
+
+
+def bound_start(A: np.ndarray, largest: bool) -> np.ndarray:
+    """Eigenvector of ``sum_j A_j^2`` (eq. 11), smallest or largest eigenvalue."""
+    B = (A @ A).sum(axis=0)
+    E = np.linalg.eigh(B)[1]
+    return E[:, -1 if largest else 0]
+
+
+try:  # scipy's compiled COBYLA (scipy < 1.16), called without the wrapper
+    from scipy.optimize import _cobyla as _compiled_cobyla
+except ImportError:  # pragma: no cover - other scipy versions
+    _compiled_cobyla = None
+
+
+def _no_callback(x):
+    pass
+
+
+def cobyla(objective, x0: np.ndarray, rhobeg: float, tol: float, maxfun: int):
+    """Unconstrained COBYLA (Powell 1994) from ``x0``; returns the minimiser.
+
+    Calls scipy's compiled COBYLA directly when it is there: the
+    ``scipy.optimize.minimize`` wrapper costs about 20 us per objective
+    evaluation, more than the objective itself (measured with cProfile).
+    """
+    if _compiled_cobyla is None:
+        options = {"rhobeg": rhobeg, "tol": tol, "maxiter": maxfun}
+        return minimize(objective, x0, method="COBYLA", options=options).x
+    x, _ = _compiled_cobyla.minimize(
+        lambda x, con: objective(x),
+        m=0,
+        x=np.array(x0, dtype=float),
+        rhobeg=rhobeg,
+        rhoend=tol,
+        iprint=0,
+        maxfun=maxfun,
+        dinfo=np.zeros(4),
+        callback=_no_callback,
+    )
+    return x
+
+
+def _circle_objective(A, x0, q, paired: bool, sign: float):
+    """The objective for a two-dimensional basis in plain floats: the chart is
+    one angle-like unknown, and numpy's per-call overhead would dominate."""
+    a0, a1 = float(x0[0]), float(x0[1])
+    q0, q1 = float(q[0]), float(q[1])
+    forms = [(float(Aj[0, 0]), 2.0 * float(Aj[0, 1]), float(Aj[1, 1])) for Aj in A]
+
+    def objective(y):
+        t = float(y[0])
+        x0_, x1_ = a0 + q0 * t, a1 + q1 * t
+        r2 = x0_ * x0_ + x1_ * x1_
+        D = [
+            (f0 * x0_ * x0_ + f1 * x0_ * x1_ + f2 * x1_ * x1_) / r2
+            for f0, f1, f2 in forms
+        ]
+        if paired:  # d = sum_j x_j D_j
+            d = (x0_ * D[0] + x1_ * D[1]) / math.sqrt(r2)
+            return sign * d * d
+        return sign * sum(Dj * Dj for Dj in D)
+
+    return objective
+
+
+def search(
+    A: np.ndarray,
+    *,
+    paired: bool,
+    maximise: bool,
+    options: SearchOptions,
+    warm_start: np.ndarray | None = None,
+) -> np.ndarray:
+    """Unit ``x`` that minimises (Type 2) or maximises (Type 1) ``d(x)^2``.
+
+    COBYLA runs on a chart of the unit sphere around the start ``x0``:
+    ``x(y) = (x0 + Q y) / |x0 + Q y|`` with Q an orthonormal basis of the
+    complement of ``x0`` (p - 1 unknowns, no redundant radial direction).
+
+    Args:
+        A: the forms of ``displacement_forms`` (m x p x p); for ``paired``,
+            m = p.
+        paired: which displacement (module docstring).
+        maximise: Type 1 search instead of Type 2.
+        options: COBYLA settings.
+        warm_start: a start in this basis (e.g. last tick's solution); the
+            eq. (11) eigenvector otherwise.
+    """
+    p = A.shape[1]
+    if p == 1:
+        return np.ones(1)
+    if warm_start is not None:
+        x0, rhobeg = warm_start, options.warm_rhobeg
+    else:
+        x0, rhobeg = bound_start(A, largest=maximise), options.rhobeg
+    Q = complement(x0)
+    sign = -1.0 if maximise else 1.0
+
+    def on_sphere(y):
+        x = x0 + Q @ y
+        return x / np.sqrt(x @ x)
+
+    if p == 2:
+        objective = _circle_objective(A, x0, Q[:, 0], paired, sign)
+    elif paired:
+
+        def objective(y):
+            x = on_sphere(y)
+            d = ((A @ x) @ x) @ x
+            return sign * d * d
+
+    else:
+
+        def objective(y):
+            x = on_sphere(y)
+            D = (A @ x) @ x
+            return sign * (D @ D)
+
+    y = cobyla(
+        objective, np.zeros(p - 1), rhobeg, options.tolerance, options.max_iterations
+    )
+    x = on_sphere(y) if np.all(np.isfinite(y)) else x0
+    return x
+
+
+def complement(x: np.ndarray) -> np.ndarray:
+    """Orthonormal basis (p x (p-1)) of the complement of unit ``x`` in R^p,
+    as columns: ``V_d @ complement(x)`` deflates the basis V_d by ``V_d x``."""
+    p = len(x)
+    if p == 2:
+        return np.array([[-x[1]], [x[0]]])
+    # Householder reflection mapping e_0 to x: its other columns span x's
+    # complement, and the construction is smooth in x (no arbitrary pivots).
+    e = np.zeros(p)
+    e[0] = 1.0
+    w = x - e if x[0] <= 0 else x + e
+    Q = np.eye(p) - 2.0 * np.outer(w, w) / (w @ w)
+    return Q[:, 1:]

@@ -16,8 +16,9 @@ Decisions (each tested in ``tests/test_classification.py``):
 - Degenerate singular values (relative gap below ``degeneracy_gap``, measured
   against ``sigma_1``) are classified by the search of ``core.degenerate``
   (paired form): Type 2 first, then Type 1.
-- Zero singular values (below ``zero_tolerance * sigma_1``) form one cluster
-  classified with the unpaired form (``u_s`` from a virtual displacement).
+- A cluster that holds a zero singular value (below ``zero_tolerance *
+  sigma_1``) is classified with the unpaired form (``u_s`` from a virtual
+  displacement), its near-zero neighbours included.
   For a redundant arm (n > 6) its joint basis also holds the n - 6 null-space
   columns of V: at an exact singularity ``ker J`` is larger than the number of
   lost task directions and the SVD's ``v_s`` is an arbitrary vector of it. The
@@ -79,7 +80,9 @@ class ClassifierParams:
             and < 1e-8 for the Type 2 families of both robots).
         hysteresis: relative margin on ``lambda_min`` for leaving.
         degeneracy_gap: singular values closer than ``degeneracy_gap *
-            sigma_1`` are degenerate.
+            sigma_1`` are degenerate (0.01: near the PUMA's double zero the
+            two small singular values stay within it while the SVD's pairing
+            of their vectors is still unreliable).
         zero_tolerance: singular values below ``zero_tolerance * sigma_1``
             are zero (J no longer pairs u and v).
         search: COBYLA settings of the degenerate search.
@@ -90,7 +93,7 @@ class ClassifierParams:
     lambda_min: float = 0.01
     d_min: float = 0.01
     hysteresis: float = 0.2
-    degeneracy_gap: float = 1e-3
+    degeneracy_gap: float = 1e-2
     zero_tolerance: float = 1e-6
     search: SearchOptions = dataclasses.field(default_factory=SearchOptions)
     warm_start_overlap: float = 0.99
@@ -110,8 +113,11 @@ class ClassifierParams:
         s = self.search
         for name in ("rhobeg", "warm_rhobeg", "tolerance"):
             _check_positive(f"search.{name}", getattr(s, name))
-        if int(s.max_iterations) < 1:
-            raise ValueError("ClassifierParams.search.max_iterations must be >= 1")
+        m = s.max_iterations
+        if not (isinstance(m, int | float) and np.isfinite(m) and m >= 1):
+            raise ValueError(
+                f"ClassifierParams.search.max_iterations must be >= 1, got {m!r}"
+            )
 
 
 @dataclasses.dataclass(eq=False)
@@ -121,7 +127,9 @@ class SingularDirection:
     Attributes:
         slot: stable index (0-5) that follows the direction across ticks.
         kind: ``TYPE1`` or ``TYPE2``.
-        sigma: its singular value ``u^T J v``.
+        sigma: its singular value ``|u^T J v|`` (>= 0; inside a zero cluster
+            u and v are aligned independently, so ``u^T J v`` itself may be
+            negative: the Type 1 strategy takes its sign from J).
         lam: ``lambda = u^T Lambda^-1 u``.
         d_s: ``u^T (v^T H v)`` (eq. 7), sign aligned with ``u``, ``v``.
         u: unit task direction (6, ``[v; w]``), the lost direction.
@@ -186,27 +194,31 @@ def singular_mask(
 
 def group_singular_values(
     sigma: np.ndarray, mask: np.ndarray, params: ClassifierParams
-) -> tuple[list[int], list[list[int]]]:
-    """Splits the singular set into the zero singular values and clusters of
-    (near-)equal non-zero ones.
+) -> list[tuple[list[int], bool]]:
+    """Splits the singular set into clusters of (near-)equal singular values.
+
+    Consecutive singular values (sorted) closer than ``degeneracy_gap *
+    sigma_1`` share a cluster. A cluster that holds a zero singular value
+    (below ``zero_tolerance * sigma_1``) is classified as a whole with the
+    unpaired form: J's first-order pairing of its u and v is no pairing at
+    all there (near the PUMA's double zero, LAPACK pairs the elbow's lost
+    translation with the wrist's null rotation).
 
     Returns:
-        (indices of zero singular values, list of clusters of indices), each
-        cluster sorted by decreasing sigma; a cluster of one is simple.
+        (indices sorted by decreasing sigma, holds a zero) per cluster.
     """
     scale = max(float(sigma[0]), np.finfo(float).tiny)
-    indices = np.flatnonzero(mask)
-    zero = [int(i) for i in indices if sigma[i] <= params.zero_tolerance * scale]
-    rest = sorted((int(i) for i in indices if i not in zero), key=lambda i: sigma[i])
+    indices = sorted((int(i) for i in np.flatnonzero(mask)), key=lambda i: sigma[i])
     clusters: list[list[int]] = []
-    for i in rest:
+    for i in indices:
         if clusters and sigma[i] - sigma[clusters[-1][-1]] <= (
             params.degeneracy_gap * scale
         ):
             clusters[-1].append(i)
         else:
             clusters.append([i])
-    return zero, [sorted(c, key=lambda i: -sigma[i]) for c in clusters]
+    zero = params.zero_tolerance * scale
+    return [(sorted(c, key=lambda i: -sigma[i]), sigma[c[0]] <= zero) for c in clusters]
 
 
 @dataclasses.dataclass
@@ -416,7 +428,7 @@ def _finish(
     return SingularDirection(
         slot=slot,
         kind=f.kind,
-        sigma=float(u @ J @ v),
+        sigma=abs(float(u @ J @ v)),
         lam=max(0.0, float(u @ Lambda_inv @ u)),
         d_s=float(v @ uH @ v),
         u=u,
@@ -451,13 +463,17 @@ def classify(
     mask = singular_mask(lambda_dir, U, params, previous)
     if not mask.any():
         return Classification(sigma, lambda_dir, mask, (), params.lambda_min)
-    zero, clusters = group_singular_values(sigma, mask, params)
     hints: dict[int, list[np.ndarray]] = {TYPE1: [], TYPE2: []}
     for d in previous:
         hints[d.kind].append(d.v)
+    null = list(range(NUM_TASK_DIRECTIONS, V.shape[1]))  # ker J of a redundant arm
     found: list[_Found] = []
-    for cluster in clusters:
-        if len(cluster) == 1:
+    for cluster, has_zero in group_singular_values(sigma, mask, params):
+        if has_zero:
+            found += _classify_zero_cluster(
+                H, U[:, cluster], V[:, cluster + null], params, hints
+            )
+        elif len(cluster) == 1:
             i = cluster[0]
             u, v = U[:, i], V[:, i]
             d = float(v @ contract_task(u, H) @ v)
@@ -466,9 +482,6 @@ def classify(
             found += _classify_paired_cluster(
                 H, U[:, cluster], V[:, cluster], params, hints
             )
-    if zero:
-        null = list(range(NUM_TASK_DIRECTIONS, V.shape[1]))
-        found += _classify_zero_cluster(H, U[:, zero], V[:, zero + null], params, hints)
     directions = [
         _finish(f, prev, slot, J, H, Lambda_inv)
         for f, prev, slot in _assign_slots(found, previous)

@@ -1,0 +1,194 @@
+"""The whole controller as one Drake Diagram, in three variants."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from singularity_osc.core.classification import ClassifierParams
+from singularity_osc.core.osc import VARIANTS, OscParams
+from singularity_osc.core.strategies import Type1Params, Type2Params
+from singularity_osc.core.task_control import ExitTransitionParams, TaskGains
+from singularity_osc.models import RobotInfo, make_robot_plant
+from singularity_osc.systems.exit_transition import ExitTransition
+from singularity_osc.systems.osc_torque import OscTorque
+from singularity_osc.systems.robot_model import RobotModel
+from singularity_osc.systems.singularity_classifier import SingularityClassifier
+from singularity_osc.systems.strategies import Type1Strategy, Type2Strategy
+from singularity_osc.systems.task_control import TaskControl
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerParams:
+    """Every parameter of the controller, with validated defaults.
+
+    Attributes:
+        task_gains: PD gains of the task command and the exit law.
+        classifier: neighbourhood and classification thresholds.
+        type1, type2: strategy parameters (eqs. 15-19).
+        exit_transition: eq. (20) parameters.
+        osc: posture task and the damped baseline's floor.
+        control_period: [s] the controller's sample period (1 kHz).
+    """
+
+    task_gains: TaskGains = dataclasses.field(default_factory=TaskGains)
+    classifier: ClassifierParams = dataclasses.field(default_factory=ClassifierParams)
+    type1: Type1Params = dataclasses.field(default_factory=Type1Params)
+    type2: Type2Params = dataclasses.field(default_factory=Type2Params)
+    exit_transition: ExitTransitionParams = dataclasses.field(
+        default_factory=ExitTransitionParams
+    )
+    osc: OscParams = dataclasses.field(default_factory=OscParams)
+    control_period: float = 1e-3
+
+
+# Output ports every variant exports, and those only the paper's has.
+COMMON_OUTPUTS = (
+    "actuation",
+    "torque_saturated",
+    "unsaturated_actuation",
+    "robot_quantities",
+    "singular_values",
+    "lambda_per_direction",
+    "task_command",
+)
+PAPER_OUTPUTS = (
+    "classification",
+    "in_neighbourhood",
+    "singular_types",
+    "singular_sigma",
+    "singular_lambda",
+    "singular_d_s",
+    "type1_active",
+    "type2_active",
+    "exit_state",
+)
+
+
+def MakeController(
+    robot: str,
+    *,
+    variant: str = "paper",
+    params: ControllerParams | None = None,
+    tool_offset=None,
+    q_nominal=None,
+) -> Diagram:
+    """Builds the controller of ``robot`` as one Diagram.
+
+    Input ports: ``estimated_state`` ([q; v], 2n), ``desired_pose``
+    (abstract ``RigidTransform`` X_WD of the task frame), ``desired_velocity``
+    (6, [v; w]) and ``desired_acceleration`` (6, [a; alpha]).
+    Output ports: ``COMMON_OUTPUTS`` (``actuation`` first) and, for the
+    ``"paper"`` variant, ``PAPER_OUTPUTS``.
+
+    Args:
+        robot: a registered robot name (``"panda"``, ``"puma560"``); the
+            controller builds its own model of it.
+        variant: ``"paper"`` (with the strategies), ``"plain"`` (no handling)
+            or ``"damped"`` (eigenvalue-clamped task inertia).
+        params: ``ControllerParams``.
+        tool_offset: the task frame's offset from the flange (see
+            ``add_robot``); must match the simulated robot's.
+        q_nominal: posture target of the null-space task (default: the
+            robot's nominal posture).
+    """
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    params = params if params is not None else ControllerParams()
+    plant, info = make_robot_plant(robot, tool_offset=tool_offset)
+    return _build(plant, info, variant, params, q_nominal)
+
+
+def _build(plant, info: RobotInfo, variant, params: ControllerParams, q_nominal):
+    n = info.num_joints
+    b = DiagramBuilder()
+    model = b.AddNamedSystem("robot_model", RobotModel(plant, info.task_frame))
+    task = b.AddNamedSystem("task_control", TaskControl(params.task_gains))
+    torque = b.AddNamedSystem(
+        "osc_torque",
+        OscTorque(info, variant=variant, params=params.osc, q_nominal=q_nominal),
+    )
+    rq = model.get_output_port_robot_quantities()
+    b.ExportInput(model.get_input_port_estimated_state(), "estimated_state")
+    desired_pose = b.ExportInput(task.get_input_port_desired_pose(), "desired_pose")
+    b.ExportInput(task.get_input_port_desired_velocity(), "desired_velocity")
+    b.ExportInput(task.get_input_port_desired_acceleration(), "desired_acceleration")
+    b.Connect(rq, task.get_input_port_robot_quantities())
+    b.Connect(rq, torque.get_input_port_robot_quantities())
+
+    if variant == "paper":
+        classifier = b.AddNamedSystem(
+            "singularity_classifier",
+            SingularityClassifier(n, params.classifier, params.control_period),
+        )
+        exit_ = b.AddNamedSystem(
+            "exit_transition",
+            ExitTransition(
+                params.task_gains,
+                dataclasses.replace(
+                    params.exit_transition, control_period=params.control_period
+                ),
+            ),
+        )
+        type1 = b.AddNamedSystem("type1_strategy", Type1Strategy(n, params.type1))
+        type2 = b.AddNamedSystem(
+            "type2_strategy", Type2Strategy(n, params.type2, params.control_period)
+        )
+        b.Connect(rq, classifier.get_input_port_robot_quantities())
+        b.Connect(rq, exit_.get_input_port_robot_quantities())
+        b.Connect(
+            classifier.get_output_port_in_neighbourhood(),
+            exit_.get_input_port_in_neighbourhood(),
+        )
+        b.ConnectInput(desired_pose, exit_.get_input_port_desired_pose())
+        b.Connect(
+            task.get_output_port_task_command(), exit_.get_input_port_pd_task_command()
+        )
+        command = exit_.get_output_port_task_command()
+        for strategy in (type1, type2):
+            b.Connect(rq, strategy.get_input_port_robot_quantities())
+            b.Connect(
+                classifier.get_output_port_classification(),
+                strategy.get_input_port_classification(),
+            )
+            b.Connect(
+                classifier.get_output_port_task_split(),
+                strategy.get_input_port_task_split(),
+            )
+            b.Connect(command, strategy.get_input_port_task_command())
+        b.Connect(
+            classifier.get_output_port_task_split(),
+            torque.get_input_port_task_split(),
+        )
+        b.Connect(type1.get_output_port_tasks(), torque.get_input_port_type1_tasks())
+        b.Connect(type2.get_output_port_tasks(), torque.get_input_port_type2_tasks())
+    else:
+        command = task.get_output_port_task_command()
+    b.Connect(command, torque.get_input_port_task_command())
+
+    b.ExportOutput(torque.get_output_port_actuation(), "actuation")
+    b.ExportOutput(torque.get_output_port_torque_saturated(), "torque_saturated")
+    b.ExportOutput(
+        torque.get_output_port_unsaturated_actuation(), "unsaturated_actuation"
+    )
+    b.ExportOutput(rq, "robot_quantities")
+    b.ExportOutput(model.get_output_port_singular_values(), "singular_values")
+    b.ExportOutput(model.get_output_port_lambda_per_direction(), "lambda_per_direction")
+    b.ExportOutput(command, "task_command")
+    if variant == "paper":
+        b.ExportOutput(classifier.get_output_port_classification(), "classification")
+        for name in (
+            "in_neighbourhood",
+            "singular_types",
+            "singular_sigma",
+            "singular_lambda",
+            "singular_d_s",
+        ):
+            b.ExportOutput(classifier.GetOutputPort(name), name)
+        b.ExportOutput(type1.get_output_port_active(), "type1_active")
+        b.ExportOutput(type2.get_output_port_active(), "type2_active")
+        b.ExportOutput(exit_.get_output_port_exit_state(), "exit_state")
+    diagram = b.Build()
+    diagram.set_name(f"{info.name}_{variant}_controller")
+    return diagram

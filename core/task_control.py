@@ -131,10 +131,10 @@ def pd_task_command(
     return A_WD + gains.kp * pose_error(X_WT, X_WD) + gains.kv * (V_WD - V_WT)
 
 
-def _saturated_block(error, velocity, kp, kv, v_max):
+def _saturated_block(error, velocity, kp, kv, v_max, feedforward):
     # Khatib 1987: the PD law rewritten as velocity tracking of xdot_d, with
     # xdot_d scaled down to the speed limit; nu = 1 when xdot_d = 0.
-    xdot_d = (kp / kv) * error
+    xdot_d = feedforward + (kp / kv) * error
     speed = math.sqrt(xdot_d @ xdot_d)
     nu = 1.0 if speed <= v_max else v_max / speed
     return -kv * (velocity - nu * xdot_d)
@@ -146,14 +146,18 @@ def velocity_saturated_command(
     gains: TaskGains,
     v_max_translation: float,
     v_max_rotation: float,
+    V_WD=None,
 ) -> np.ndarray:
     """Goal-position velocity-saturated command (Khatib 1987), section 2.2.4 (6).
 
     Per 3-block (translation, then rotation, each with its own limit):
-    ``xdot_d = (kp / kv) e``, ``nu = min(1, V_max / |xdot_d|)``,
+    ``xdot_d = V_d + (kp / kv) e``, ``nu = min(1, V_max / |xdot_d|)``,
     ``F* = -kv (xdot - nu xdot_d)``. Far from the goal the block tracks the
     goal direction at speed V_max; once ``|xdot_d| <= V_max`` it is the PD law
-    ``kp e - kv xdot`` toward a fixed goal.
+    ``kp e + kv (V_d - xdot)``. With ``V_d = 0`` (the default) this is
+    Khatib's law toward a fixed goal; the feedforward ``V_d`` of a moving
+    goal removes the steady lag ``|V_d| kv / kp`` that would otherwise keep
+    the tracking error above any tolerance while the goal moves.
 
     Args:
         error: ``pose_error(X_WT, X_WD)`` (6).
@@ -161,6 +165,7 @@ def velocity_saturated_command(
         gains: the task gains.
         v_max_translation: speed limit [m/s], >= 0.
         v_max_rotation: angular speed limit [rad/s], >= 0.
+        V_WD: desired task velocity ``[v; w]`` (6) of the goal, or None (0).
 
     Raises:
         ValueError: a speed limit is negative or not finite, or a vector is
@@ -168,6 +173,7 @@ def velocity_saturated_command(
     """
     error = _task_vector("error", error)
     V_WT = _task_vector("V_WT", V_WT)
+    V_WD = np.zeros(6) if V_WD is None else _task_vector("V_WD", V_WD)
     for name, v_max in (
         ("v_max_translation", v_max_translation),
         ("v_max_rotation", v_max_rotation),
@@ -181,6 +187,7 @@ def velocity_saturated_command(
         gains.kp_translation,
         gains.kv_translation,
         v_max_translation,
+        V_WD[_TRANSLATION],
     )
     F[_ROTATION] = _saturated_block(
         error[_ROTATION],
@@ -188,6 +195,7 @@ def velocity_saturated_command(
         gains.kp_rotation,
         gains.kv_rotation,
         v_max_rotation,
+        V_WD[_ROTATION],
     )
     return F
 

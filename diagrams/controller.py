@@ -112,7 +112,9 @@ def _build(plant, info: RobotInfo, variant, params: ControllerParams, q_nominal)
     rq = model.get_output_port_robot_quantities()
     b.ExportInput(model.get_input_port_estimated_state(), "estimated_state")
     desired_pose = b.ExportInput(task.get_input_port_desired_pose(), "desired_pose")
-    b.ExportInput(task.get_input_port_desired_velocity(), "desired_velocity")
+    desired_velocity = b.ExportInput(
+        task.get_input_port_desired_velocity(), "desired_velocity"
+    )
     b.ExportInput(task.get_input_port_desired_acceleration(), "desired_acceleration")
     b.Connect(rq, task.get_input_port_robot_quantities())
     b.Connect(rq, torque.get_input_port_robot_quantities())
@@ -142,6 +144,7 @@ def _build(plant, info: RobotInfo, variant, params: ControllerParams, q_nominal)
             exit_.get_input_port_in_neighbourhood(),
         )
         b.ConnectInput(desired_pose, exit_.get_input_port_desired_pose())
+        b.ConnectInput(desired_velocity, exit_.get_input_port_desired_velocity())
         b.Connect(
             task.get_output_port_task_command(), exit_.get_input_port_pd_task_command()
         )

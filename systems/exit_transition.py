@@ -54,6 +54,7 @@ class ExitTransition(LeafSystem):
         - in_neighbourhood
         - desired_pose
         - pd_task_command
+        - desired_velocity (optional)
         output_ports:
         - task_command
         - exit_state
@@ -65,6 +66,8 @@ class ExitTransition(LeafSystem):
             outside (values above 0.5 count as inside), from the classifier.
         desired_pose: ``X_WD``, the goal, a ``RigidTransform``.
         pd_task_command: the normal ``F*`` (6), e.g. ``TaskControl``'s.
+        desired_velocity: (6, optional) ``V_WD`` of the goal, fed forward in
+            the saturated law; unconnected means a fixed goal (0).
         task_command: ``F*`` (6) [m/s^2; rad/s^2]: ``pd_task_command``
             unchanged in normal mode, the velocity-saturated command in exit
             mode. Direct feedthrough from every input.
@@ -111,6 +114,7 @@ class ExitTransition(LeafSystem):
             "desired_pose", AbstractValue.Make(RigidTransform())
         )
         self._pd_task_command = self.DeclareVectorInputPort("pd_task_command", 6)
+        self._desired_velocity = self.DeclareVectorInputPort("desired_velocity", 6)
         self._state_index = self.DeclareDiscreteState(
             initial_exit_transition_state(params)
         )
@@ -129,6 +133,7 @@ class ExitTransition(LeafSystem):
                 self._in_neighbourhood.ticket(),
                 self._desired_pose.ticket(),
                 self._pd_task_command.ticket(),
+                self._desired_velocity.ticket(),
             },
         )
         # A vector port over part of the state (was_in_neighbourhood is
@@ -159,6 +164,9 @@ class ExitTransition(LeafSystem):
 
     def get_input_port_pd_task_command(self) -> InputPort:
         return self._pd_task_command
+
+    def get_input_port_desired_velocity(self) -> InputPort:
+        return self._desired_velocity
 
     def get_output_port_task_command(self):
         return self._task_command
@@ -205,9 +213,19 @@ class ExitTransition(LeafSystem):
         if x.mode < 0.5:
             output.SetFromVector(eval_finite(self._pd_task_command, context))
             return
+        V_WD = (
+            eval_finite(self._desired_velocity, context)
+            if self._desired_velocity.HasValue(context)
+            else None
+        )
         output.SetFromVector(
             velocity_saturated_command(
-                error(), rq.V_WT, self._gains, x.v_max_translation, x.v_max_rotation
+                error(),
+                rq.V_WT,
+                self._gains,
+                x.v_max_translation,
+                x.v_max_rotation,
+                V_WD=V_WD,
             )
         )
 

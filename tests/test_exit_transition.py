@@ -96,6 +96,7 @@ def test_ports_and_feedthrough():
         "in_neighbourhood",
         "desired_pose",
         "pd_task_command",
+        "desired_velocity",
     ]
     assert outputs == ["task_command", "exit_state"]
     assert dut.get_input_port_in_neighbourhood().size() == 1

@@ -358,3 +358,23 @@ def test_within_tolerance_includes_the_boundary():
     assert within_tolerance([0.3, 0.4, 0, 0, 0, 0.25], params)
     assert not within_tolerance([0.3, 0.41, 0, 0, 0, 0], params)
     assert not within_tolerance([0, 0, 0, 0.26, 0, 0], params)
+
+
+def test_saturated_law_feeds_the_goal_velocity_forward():
+    """With V_d, the saturated law is ``kp e + kv (V_d - xdot)`` below the limit
+    (no steady lag behind a moving goal) and still tracks at V_max above it."""
+    gains = TaskGains()
+    V_d = np.array([0.05, 0.0, 0.0, 0.0, 0.02, 0.0])
+    e = np.zeros(6)
+    V = np.zeros(6)
+    F = velocity_saturated_command(e, V, gains, 1.0, 1.0, V_WD=V_d)
+    np.testing.assert_allclose(F, gains.kv * V_d)
+    # Far beyond the limit: the commanded velocity has magnitude V_max.
+    e_far = np.array([1.0, 0, 0, 0, 0, 0])
+    F = velocity_saturated_command(e_far, V, gains, 0.1, 0.1, V_WD=V_d)
+    xdot_cmd = F[:3] / gains.kv_translation  # F* = kv nu xdot_d at xdot = 0
+    np.testing.assert_allclose(np.linalg.norm(xdot_cmd), 0.1)
+    np.testing.assert_allclose(
+        velocity_saturated_command(e_far, V, gains, 0.1, 0.1, V_WD=None),
+        velocity_saturated_command(e_far, V, gains, 0.1, 0.1, V_WD=np.zeros(6)),
+    )

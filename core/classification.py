@@ -58,6 +58,8 @@ from singularity_osc.core.degenerate import (
 TYPE1 = 1
 TYPE2 = 2
 NUM_TASK_DIRECTIONS = 6
+# |u^T J v| below which its sign is rounding noise.
+_SIGNED_ZERO = 1e-12
 
 
 def _check_positive(name: str, value: float) -> None:
@@ -110,14 +112,8 @@ class ClassifierParams:
                 "ClassifierParams.warm_start_overlap must be in (0, 1], got "
                 f"{self.warm_start_overlap!r}"
             )
-        s = self.search
-        for name in ("rhobeg", "warm_rhobeg", "tolerance"):
-            _check_positive(f"search.{name}", getattr(s, name))
-        m = s.max_iterations
-        if not (isinstance(m, int | float) and np.isfinite(m) and m >= 1):
-            raise ValueError(
-                f"ClassifierParams.search.max_iterations must be >= 1, got {m!r}"
-            )
+        if not isinstance(self.search, SearchOptions):
+            raise ValueError("ClassifierParams.search must be a SearchOptions")
 
 
 @dataclasses.dataclass(eq=False)
@@ -134,7 +130,8 @@ class SingularDirection:
         d_s: ``u^T (v^T H v)`` (eq. 7), sign aligned with ``u``, ``v``.
         u: unit task direction (6, ``[v; w]``), the lost direction.
         v: unit joint direction (n), the singular joint space basis vector.
-        grad_sigma: ``u^T H v`` (n), the gradient of sigma (eq. 15).
+        grad_sigma: the gradient of sigma (n): ``u^T H v`` (eq. 15), with
+            the sign of ``u^T J v`` so that it is the gradient of ``|u^T J v|``.
         degenerate: found by the search of ``core.degenerate``.
         at_zero: its singular value is zero (u from a virtual displacement).
     """
@@ -366,7 +363,11 @@ def _classify_zero_cluster(
 
 
 def _canonical_sign(x: np.ndarray) -> float:
-    return 1.0 if x[np.argmax(np.abs(x))] >= 0 else -1.0
+    """+1 or -1 so that the first of the largest entries (ties within 1e-9,
+    e.g. the PUMA wrist's +-(1, -1)/sqrt 2) becomes positive."""
+    a = np.abs(x)
+    first = int(np.flatnonzero(a >= a.max() - 1e-9)[0])
+    return 1.0 if x[first] >= 0 else -1.0
 
 
 def _assign_slots(
@@ -425,15 +426,20 @@ def _finish(
             s = _canonical_sign(v)
         u, v = s * u, s * v
     uH = contract_task(u, H)
+    signed_sigma = float(u @ J @ v)
+    # The gradient of sigma = |u^T J v|: inside a zero cluster u and v are
+    # aligned independently, so u^T J v may be negative; at exactly zero the
+    # sign is arbitrary and u^T H v is kept.
+    grad_sign = -1.0 if signed_sigma < -_SIGNED_ZERO else 1.0
     return SingularDirection(
         slot=slot,
         kind=f.kind,
-        sigma=abs(float(u @ J @ v)),
+        sigma=abs(signed_sigma),
         lam=max(0.0, float(u @ Lambda_inv @ u)),
         d_s=float(v @ uH @ v),
         u=u,
         v=v,
-        grad_sigma=v @ uH,
+        grad_sigma=grad_sign * (v @ uH),
         degenerate=f.degenerate,
         at_zero=f.at_zero,
     )

@@ -50,6 +50,21 @@ class SearchOptions:
     tolerance: float = 1e-7
     max_iterations: int = 200
 
+    def __post_init__(self):
+        for name in ("rhobeg", "warm_rhobeg", "tolerance"):
+            value = getattr(self, name)
+            if not (
+                isinstance(value, int | float) and math.isfinite(value) and value > 0
+            ):
+                raise ValueError(
+                    f"ClassifierParams.search.{name} must be positive, got {value!r}"
+                )
+        m = self.max_iterations
+        if not (isinstance(m, int | float) and math.isfinite(m) and m >= 1):
+            raise ValueError(
+                f"ClassifierParams.search.max_iterations must be >= 1, got {m!r}"
+            )
+
 
 def displacement_forms(H: np.ndarray, U_d: np.ndarray, V_d: np.ndarray) -> np.ndarray:
     """``A_j = V_d^T sym(sum_i (U_d)_ij H_i) V_d`` for each column j of U_d.

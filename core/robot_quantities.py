@@ -29,6 +29,12 @@ class RobotQuantities:
     Task vectors and Jacobian rows are ``[v; w]`` in world
     (``core.conventions``); n is the number of joints.
 
+    The fields that need the plant are evaluated when the object is made.
+    Those that follow from them by array algebra alone (``H``, the SVD,
+    ``Lambda_inv``, ``lambda_dir``) are evaluated on first use and then kept:
+    a controller that never reads them (the ``plain`` baseline never reads
+    the Hessian) does not pay for them, and none is ever computed twice.
+
     Attributes:
         q, v: joint positions [rad] and velocities [rad/s] (n).
         X_WT: pose of the task frame in world.
@@ -60,16 +66,38 @@ class RobotQuantities:
     A_inv: np.ndarray
     g: np.ndarray
     b: np.ndarray
-    H: np.ndarray
-    U: np.ndarray
-    sigma: np.ndarray
-    V: np.ndarray
-    Lambda_inv: np.ndarray
-    lambda_dir: np.ndarray
 
     @property
     def num_joints(self) -> int:
         return len(self.q)
+
+    @functools.cached_property
+    def H(self) -> np.ndarray:
+        return kinematic_hessian(self.J)
+
+    @functools.cached_property
+    def _svd(self):
+        return singular_value_decomposition(self.J)
+
+    @property
+    def U(self) -> np.ndarray:
+        return self._svd[0]
+
+    @property
+    def sigma(self) -> np.ndarray:
+        return self._svd[1]
+
+    @property
+    def V(self) -> np.ndarray:
+        return self._svd[2]
+
+    @functools.cached_property
+    def Lambda_inv(self) -> np.ndarray:
+        return inverse_task_inertia(self.J, self.A_inv)
+
+    @functools.cached_property
+    def lambda_dir(self) -> np.ndarray:
+        return lambda_per_direction(self.sigma, self.V, self.A_inv)
 
 
 @functools.lru_cache(maxsize=8)
@@ -131,7 +159,6 @@ def compute_robot_quantities(
     J = kinematics.task_jacobian(plant, context, frame)
     A = kinematics.mass_matrix(plant, context)
     L, A_inv = cholesky_and_inverse(A)
-    U, sigma, V = singular_value_decomposition(J)
     return RobotQuantities(
         q=q,
         v=v,
@@ -144,10 +171,4 @@ def compute_robot_quantities(
         A_inv=A_inv,
         g=kinematics.gravity_torque(plant, context),
         b=kinematics.coriolis_torque(plant, context),
-        H=kinematic_hessian(J),
-        U=U,
-        sigma=sigma,
-        V=V,
-        Lambda_inv=inverse_task_inertia(J, A_inv),
-        lambda_dir=lambda_per_direction(sigma, V, A_inv),
     )

@@ -24,7 +24,7 @@ from singularity_osc.core.blending import blend
 from singularity_osc.core.classification import SingularDirection, contract_task
 
 _TINY = 1e-12
-# |u^T J v| below which a Type 1 direction counts as exactly singular: the
+# Sigma below which a Type 1 direction counts as exactly singular: the
 # classifier's zero tolerance is 1e-6 sigma_1, sigma_1 ~ 1-2 for both arms.
 _SINGULAR = 1e-6
 
@@ -150,7 +150,6 @@ def type1_task(
     qd: np.ndarray,
     A_inv: np.ndarray,
     N_ns: np.ndarray,
-    J: np.ndarray,
     H: np.ndarray,
     lambda_min: float,
     params: Type1Params,
@@ -158,11 +157,10 @@ def type1_task(
     """Eqs. (15)-(18) for one Type 1 direction.
 
     Off the exact singularity, ``sign(c_i)`` (eq. 16) decides toward (c < 0,
-    sigma would decrease) or away. The gradient used is that of ``|sigma|``:
-    ``sign(u^T J v) u^T H v``; inside a zero cluster the classifier's (u, v)
-    are aligned independently, so ``u^T J v`` may be negative.
+    sigma would decrease) or away; ``direction.grad_sigma`` is the gradient
+    of sigma (the classifier gives it the sign of ``u^T J v``).
 
-    At the singularity (``u^T J v`` below ``_SINGULAR``) every motion along
+    At the singularity (sigma below ``_SINGULAR``) every motion along
     v_s moves away, and c_i carries no information; instead, the task
     displacement along u_s that a virtual step along +-grad sigma produces
     (second order, the same for both signs) is compared with F*_s. If they
@@ -175,8 +173,7 @@ def type1_task(
     g_norm = math.sqrt(g @ g)
     F_s = float(direction.u @ F_star)
     force = blend(abs(F_s) / params.f_max, params.beta_force)
-    signed_sigma = float(direction.u @ J @ direction.v)
-    at_singularity = abs(signed_sigma) < _SINGULAR
+    at_singularity = direction.sigma < _SINGULAR
     if g_norm < _TINY:
         qd_desired = np.zeros_like(qd)
         eta, c, toward = 0.0, 0.0, False
@@ -197,7 +194,7 @@ def type1_task(
             eta = float(force)
             qd_desired = (params.v_max * eta * sign) * g_hat
     else:
-        g_hat = (g / g_norm) * (1.0 if signed_sigma >= 0 else -1.0)
+        g_hat = g / g_norm
         a_hat = induced_acceleration_direction(direction, F_star, A_inv, N_ns)
         c = float(g_hat @ a_hat)
         toward = c < 0.0

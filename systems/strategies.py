@@ -200,7 +200,6 @@ class Type1Strategy(_StrategyBase):
                 qd=rq.v,
                 A_inv=rq.A_inv,
                 N_ns=split.N_ns,
-                J=rq.J,
                 H=rq.H,
                 lambda_min=classification.lambda_min,
                 params=self._params,

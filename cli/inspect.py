@@ -1,16 +1,21 @@
-"""``singularity-osc inspect``: the kinematic quantities at one configuration."""
+"""``singularity-osc inspect``: the kinematic quantities at one configuration,
+and the singular directions the classifier finds there."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 
 import numpy as np
 
 from singularity_osc.cli.common import (
+    CliError,
     check_robot_name,
     parse_numbers,
     warn_outside_limits,
 )
+from singularity_osc.core.classification import TYPE1, ClassifierParams, classify
 from singularity_osc.core.conventions import JACOBIAN_ROWS
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.models import make_robot_plant, robot_names
@@ -24,8 +29,9 @@ def add_parser(subparsers) -> None:
             "Prints, for one configuration, the task pose, the singular values "
             "of the task Jacobian J (rows vx, vy, vz, wx, wy, wz in world), "
             "the eigenvalues of Lambda^-1 = J A^-1 J^T, the inverse inertia "
-            "lambda_i along each left singular vector, and the norm of the "
-            "kinematic Hessian."
+            "lambda_i along each left singular vector, the norm of the "
+            "kinematic Hessian, and the singular directions with their type "
+            "(core.classification, no previous tick)."
         ),
     )
     p.add_argument("--robot", required=True, help=f"one of {', '.join(robot_names())}")
@@ -45,10 +51,84 @@ def add_parser(subparsers) -> None:
     p.add_argument(
         "--hessian", action="store_true", help="include the Hessian (6 x n x n)"
     )
+    defaults = ClassifierParams()
+    p.add_argument(
+        "--lambda-min",
+        metavar="L",
+        help=f"neighbourhood threshold on lambda_i (default {defaults.lambda_min:g})",
+    )
+    p.add_argument(
+        "--d-min",
+        metavar="D",
+        help=f"Type 2 when |d_s| <= D (default {defaults.d_min:g})",
+    )
     p.set_defaults(run=run)
 
 
-def inspect_configuration(plant, info, q, hessian=False) -> dict:
+def parse_positive(text: str, option: str) -> float:
+    """A positive finite number; a ``CliError`` naming ``option`` otherwise."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise CliError(f"{option} expects a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise CliError(f"{option} must be a positive finite number, got {text!r}")
+    return value
+
+
+def classifier_params(args) -> ClassifierParams:
+    """The defaults, with ``--lambda-min`` and ``--d-min`` applied."""
+    changes = {}
+    if args.lambda_min is not None:
+        changes["lambda_min"] = parse_positive(args.lambda_min, "--lambda-min")
+    if args.d_min is not None:
+        changes["d_min"] = parse_positive(args.d_min, "--d-min")
+    return dataclasses.replace(ClassifierParams(), **changes)
+
+
+def classification_report(rq, params: ClassifierParams) -> tuple[list, dict]:
+    """The ``singular`` and ``params`` entries of the JSON report."""
+    c = classify(
+        J=rq.J,
+        H=rq.H,
+        U=rq.U,
+        sigma=rq.sigma,
+        V=rq.V,
+        Lambda_inv=rq.Lambda_inv,
+        lambda_dir=rq.lambda_dir,
+        params=params,
+    )
+    singular = [
+        {
+            "slot": d.slot,
+            "type": "type1" if d.kind == TYPE1 else "type2",
+            "sigma": d.sigma,
+            "lambda": d.lam,
+            "d_s": d.d_s,
+            "u": d.u.tolist(),
+            "v": d.v.tolist(),
+            "grad_sigma": d.grad_sigma.tolist(),
+            "degenerate": d.degenerate,
+            "at_zero": d.at_zero,
+        }
+        for d in c.directions
+    ]
+    used = {
+        name: getattr(params, name)
+        for name in (
+            "lambda_min",
+            "d_min",
+            "degeneracy_gap",
+            "zero_tolerance",
+            "hysteresis",
+        )
+    }
+    return singular, used
+
+
+def inspect_configuration(
+    plant, info, q, hessian=False, params: ClassifierParams | None = None
+) -> dict:
     """The report ``inspect`` prints, as a JSON-ready dict."""
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
@@ -68,6 +148,9 @@ def inspect_configuration(plant, info, q, hessian=False) -> dict:
         "lambda_per_direction": rq.lambda_dir.tolist(),
         "hessian_norm": float(np.linalg.norm(rq.H)),
     }
+    report["singular"], report["params"] = classification_report(
+        rq, params if params is not None else ClassifierParams()
+    )
     if hessian:
         report["hessian_layout"] = "H[a][j][k] = dJ[a][j]/dq[k]"
         report["hessian"] = rq.H.tolist()
@@ -86,6 +169,21 @@ def _print_text(r: dict) -> None:
     print(f"eig(Lambda^-1)           {fmt(r['lambda_inv_eigenvalues'])}")
     print(f"lambda_i (per u_i)       {fmt(r['lambda_per_direction'])}")
     print(f"|H| (Frobenius)          {r['hessian_norm']:.6g}")
+    p = r["params"]
+    thresholds = f"lambda_min {p['lambda_min']:g}, d_min {p['d_min']:g}"
+    if not r["singular"]:
+        print(f"singular directions      none ({thresholds})")
+        return
+    print(f"singular directions      {len(r['singular'])} ({thresholds})")
+    for d in r["singular"]:
+        flags = (", degenerate" if d["degenerate"] else "") + (
+            ", at zero" if d["at_zero"] else ""
+        )
+        print(
+            f"  slot {d['slot']}: {d['type']}{flags}  sigma {d['sigma']:.3g}  "
+            f"lambda {d['lambda']:.3g}  d_s {d['d_s']:.4g}  "
+            f"u [{fmt(d['u'])}]  v [{fmt(d['v'])}]"
+        )
 
 
 def run(args) -> int:
@@ -93,8 +191,9 @@ def run(args) -> int:
     tool = parse_numbers(args.tool, "--tool", count=3) if args.tool else None
     plant, info = make_robot_plant(robot, tool_offset=tool)
     q = parse_numbers(args.q, "--q", count=info.num_joints)
+    params = classifier_params(args)
     warn_outside_limits(info, q)
-    report = inspect_configuration(plant, info, q, hessian=args.hessian)
+    report = inspect_configuration(plant, info, q, hessian=args.hessian, params=params)
     if args.json:
         print(json.dumps(report))
     else:

@@ -1,4 +1,5 @@
-"""``singularity-osc inspect``: valid JSON that matches the core, clear errors."""
+"""``singularity-osc inspect``: valid JSON that matches the core (including the
+classification), clear errors."""
 
 import json
 import subprocess
@@ -8,7 +9,10 @@ import numpy as np
 import pytest
 
 from singularity_osc.cli import main
-from singularity_osc.models.puma560 import Q3_ELBOW_LOCK
+from singularity_osc.core.classification import ClassifierParams, classify
+from singularity_osc.core.robot_quantities import compute_robot_quantities
+from singularity_osc.models import make_robot_plant
+from singularity_osc.models.puma560 import NAMED_POSES, Q3_ELBOW_LOCK
 
 CLI = [sys.executable, "-m", "singularity_osc.cli"]
 
@@ -67,6 +71,7 @@ def test_text_report(capsys):
     )
     assert code == 0
     assert "singular values of J" in out and "lambda_i" in out
+    assert "singular directions      none (lambda_min 0.01, d_min 0.01)" in out
 
 
 @pytest.mark.parametrize(
@@ -77,6 +82,7 @@ def test_text_report(capsys):
         (["--robot", "panda", "--q", "0,0,0,nan,0,0,0"], "finite"),
         (["--robot", "ur5", "--q", "0"], "unknown robot 'ur5'"),
         (["--robot", "puma560", "--q", "0,0,0,0,0,0", "--tool", "1,2"], "--tool"),
+        (["--robot", "puma560", "--q", "0,0,0,0,0,0", "--d-min", "-1"], "--d-min"),
     ],
 )
 def test_bad_input_gets_one_line_error(args, message):
@@ -96,3 +102,147 @@ def test_outside_limits_warns_but_answers(capsys):
     assert code == 0
     assert "outside the limits of panda_joint4" in err
     json.loads(out)
+
+
+def q_arg(q) -> str:
+    return "--q=" + ",".join(repr(float(x)) for x in q)
+
+
+def inspect_json(capsys, robot, q, *args):
+    code, out, err = run_inspect(capsys, "--robot", robot, q_arg(q), "--json", *args)
+    assert code == 0 and err == ""
+    return json.loads(out)
+
+
+def core_classification(robot, q, **params):
+    plant, info = make_robot_plant(robot)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    rq = compute_robot_quantities(plant, context, info.task_frame)
+    return classify(
+        J=rq.J,
+        H=rq.H,
+        U=rq.U,
+        sigma=rq.sigma,
+        V=rq.V,
+        Lambda_inv=rq.Lambda_inv,
+        lambda_dir=rq.lambda_dir,
+        params=ClassifierParams(**params),
+    )
+
+
+SINGULAR_KEYS = {
+    "sigma",
+    "lambda",
+    "type",
+    "d_s",
+    "u",
+    "v",
+    "grad_sigma",
+    "slot",
+    "degenerate",
+    "at_zero",
+}
+
+
+def test_json_classification_of_the_elbow_lock(capsys):
+    q = NAMED_POSES["elbow_lock"]
+    report = inspect_json(capsys, "puma560", q)
+    (d,) = report["singular"]
+    assert set(d) == SINGULAR_KEYS
+    assert d["type"] == "type1" and d["slot"] == 0
+    assert d["at_zero"] is True and d["degenerate"] is False
+    assert len(d["u"]) == 6 and len(d["v"]) == 6 and len(d["grad_sigma"]) == 6
+    # The same numbers as the core (the JSON round trip is exact for floats).
+    (ref,) = core_classification("puma560", q).directions
+    assert d["d_s"] == ref.d_s and d["lambda"] == ref.lam and d["sigma"] == ref.sigma
+    np.testing.assert_array_equal(d["u"], ref.u)
+    np.testing.assert_array_equal(d["v"], ref.v)
+    np.testing.assert_array_equal(d["grad_sigma"], ref.grad_sigma)
+    defaults = ClassifierParams()
+    assert report["params"] == {
+        "lambda_min": defaults.lambda_min,
+        "d_min": defaults.d_min,
+        "degeneracy_gap": defaults.degeneracy_gap,
+        "zero_tolerance": defaults.zero_tolerance,
+        "hysteresis": defaults.hysteresis,
+    }
+
+
+def test_json_classification_of_the_double_zero(capsys):
+    report = inspect_json(capsys, "puma560", NAMED_POSES["elbow_wrist_double"])
+    assert sorted(d["type"] for d in report["singular"]) == ["type1", "type2"]
+    assert all(d["degenerate"] and d["at_zero"] for d in report["singular"])
+    assert [d["slot"] for d in report["singular"]] == [0, 1]
+
+
+def test_regular_pose_has_no_singular_direction(capsys):
+    report = inspect_json(capsys, "puma560", NAMED_POSES["qn"])
+    assert report["singular"] == []
+
+
+def test_lambda_min_option(capsys):
+    # 0.05 rad from the elbow lock: lambda_6 = 1.3e-4, singular by default,
+    # not with lambda_min = 1e-9.
+    q = list(NAMED_POSES["elbow_lock"])
+    q[2] += 0.05
+    assert [d["type"] for d in inspect_json(capsys, "puma560", q)["singular"]] == [
+        "type1"
+    ]
+    report = inspect_json(capsys, "puma560", q, "--lambda-min", "1e-9")
+    assert report["singular"] == []
+    assert report["params"]["lambda_min"] == 1e-9
+
+
+def test_d_min_option(capsys):
+    # The shoulder lock has |d_s| = 0.053: Type 1 by default, Type 2 when
+    # d_min is above it.
+    q = NAMED_POSES["shoulder_lock"]
+    (d,) = inspect_json(capsys, "puma560", q)["singular"]
+    assert d["type"] == "type1" and abs(d["d_s"]) == pytest.approx(0.053, abs=1e-3)
+    report = inspect_json(capsys, "puma560", q, "--d-min", "0.1")
+    assert [d["type"] for d in report["singular"]] == ["type2"]
+    assert report["params"]["d_min"] == 0.1
+
+
+def test_text_report_lists_each_singular_direction(capsys):
+    code, out, _ = run_inspect(
+        capsys,
+        "--robot",
+        "puma560",
+        q_arg(NAMED_POSES["elbow_wrist_double"]),
+        "--d-min",
+        "0.02",
+    )
+    assert code == 0
+    assert "singular directions      2 (lambda_min 0.01, d_min 0.02)" in out
+    lines = [line for line in out.splitlines() if line.startswith("  slot ")]
+    assert len(lines) == 2
+    assert lines[0].startswith("  slot 0: type1") and lines[1].startswith(
+        "  slot 1: type2"
+    )
+    for line in lines:
+        for word in ("sigma", "lambda", "d_s", "u [", "v ["):
+            assert word in line
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("--d-min", "-1", "--d-min must be a positive finite number, got '-1'"),
+        ("--d-min", "0", "--d-min must be a positive"),
+        ("--d-min", "inf", "--d-min must be a positive"),
+        ("--lambda-min", "nan", "--lambda-min must be a positive"),
+        ("--lambda-min", "abc", "--lambda-min expects a number, got 'abc'"),
+        ("--lambda-min", "-1e-3", "--lambda-min must be a positive"),
+    ],
+)
+def test_bad_threshold_is_one_line_error(capsys, option, value, message):
+    # In-process (the subprocess case above checks there is no traceback).
+    # "--opt=value": argparse reads "-1e-3" after a space as an option.
+    code, out, err = run_inspect(
+        capsys, "--robot", "puma560", "--q", "0,0,0,0,0,0", f"{option}={value}"
+    )
+    assert code == 2 and out == ""
+    (line,) = err.strip().splitlines()
+    assert line.startswith(f"singularity-osc inspect: error: {message}")

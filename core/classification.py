@@ -58,8 +58,6 @@ from singularity_osc.core.degenerate import (
 TYPE1 = 1
 TYPE2 = 2
 NUM_TASK_DIRECTIONS = 6
-# |u^T J v| below which its sign is rounding noise.
-_SIGNED_ZERO = 1e-12
 
 
 def _check_positive(name: str, value: float) -> None:
@@ -123,17 +121,17 @@ class SingularDirection:
     Attributes:
         slot: stable index (0-5) that follows the direction across ticks.
         kind: ``TYPE1`` or ``TYPE2``.
-        sigma: its singular value ``|u^T J v|`` (>= 0; inside a zero cluster
-            u and v are aligned independently, so ``u^T J v`` itself may be
-            negative: the Type 1 strategy takes its sign from J).
+        sigma: its singular value ``u^T J v`` (>= 0).
         lam: ``lambda = u^T Lambda^-1 u``.
         d_s: ``u^T (v^T H v)`` (eq. 7), sign aligned with ``u``, ``v``.
         u: unit task direction (6, ``[v; w]``), the lost direction.
         v: unit joint direction (n), the singular joint space basis vector.
-        grad_sigma: the gradient of sigma (n): ``u^T H v`` (eq. 15), with
-            the sign of ``u^T J v`` so that it is the gradient of ``|u^T J v|``.
+        grad_sigma: ``u^T H v`` (n), the gradient of sigma (eq. 15); u and v
+            are signed so that ``sigma = u^T J v >= 0``.
         degenerate: found by the search of ``core.degenerate``.
-        at_zero: its singular value is zero (u from a virtual displacement).
+        at_zero: its singular value is zero (below ``zero_tolerance *
+            sigma_1``): u and v are not paired by J, and every motion along
+            v leaves the singularity.
     """
 
     slot: int
@@ -226,7 +224,7 @@ class _Found:
     u: np.ndarray
     v: np.ndarray
     degenerate: bool
-    at_zero: bool
+    unpaired: bool  # from a zero cluster: u from the virtual displacement
 
 
 def contract_task(u: np.ndarray, H: np.ndarray) -> np.ndarray:
@@ -406,11 +404,16 @@ def _finish(
     J: np.ndarray,
     H: np.ndarray,
     Lambda_inv: np.ndarray,
+    zero: float,
 ) -> SingularDirection:
-    """Aligns signs and evaluates sigma, lambda, d_s and grad sigma."""
+    """Aligns signs and evaluates sigma, lambda, d_s and grad sigma.
+
+    ``zero`` is the absolute zero tolerance (``zero_tolerance * sigma_1``).
+    """
     u, v = f.u, f.v
-    if f.at_zero:
-        # J does not pair u and v here: align each on its own.
+    if f.unpaired:
+        # From a zero cluster: align each on its own; then, where J does pair
+        # them (a near-zero neighbour), flip u so that u^T J v = sigma >= 0.
         if prev is not None:
             su = 1.0 if u @ prev.u >= 0 else -1.0
             sv = 1.0 if v @ prev.v >= 0 else -1.0
@@ -418,6 +421,8 @@ def _finish(
             su = 1.0 if f.kind == TYPE1 else _canonical_sign(u)
             sv = _canonical_sign(v)
         u, v = su * u, sv * v
+        if float(u @ J @ v) < -zero:
+            u = -u
     else:
         if prev is not None:
             dv = v @ prev.v
@@ -426,22 +431,18 @@ def _finish(
             s = _canonical_sign(v)
         u, v = s * u, s * v
     uH = contract_task(u, H)
-    signed_sigma = float(u @ J @ v)
-    # The gradient of sigma = |u^T J v|: inside a zero cluster u and v are
-    # aligned independently, so u^T J v may be negative; at exactly zero the
-    # sign is arbitrary and u^T H v is kept.
-    grad_sign = -1.0 if signed_sigma < -_SIGNED_ZERO else 1.0
+    sigma = float(u @ J @ v)
     return SingularDirection(
         slot=slot,
         kind=f.kind,
-        sigma=abs(signed_sigma),
+        sigma=abs(sigma),
         lam=max(0.0, float(u @ Lambda_inv @ u)),
         d_s=float(v @ uH @ v),
         u=u,
         v=v,
-        grad_sigma=grad_sign * (v @ uH),
+        grad_sigma=v @ uH,
         degenerate=f.degenerate,
-        at_zero=f.at_zero,
+        at_zero=abs(sigma) <= zero,
     )
 
 
@@ -488,8 +489,9 @@ def classify(
             found += _classify_paired_cluster(
                 H, U[:, cluster], V[:, cluster], params, hints
             )
+    zero = params.zero_tolerance * max(float(sigma[0]), np.finfo(float).tiny)
     directions = [
-        _finish(f, prev, slot, J, H, Lambda_inv)
+        _finish(f, prev, slot, J, H, Lambda_inv, zero)
         for f, prev, slot in _assign_slots(found, previous)
     ]
     directions.sort(key=lambda d: d.slot)

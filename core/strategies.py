@@ -24,9 +24,6 @@ from singularity_osc.core.blending import blend
 from singularity_osc.core.classification import SingularDirection, contract_task
 
 _TINY = 1e-12
-# Sigma below which a Type 1 direction counts as exactly singular: the
-# classifier's zero tolerance is 1e-6 sigma_1, sigma_1 ~ 1-2 for both arms.
-_SINGULAR = 1e-6
 
 
 def _positive(owner: str, name: str, value: float) -> None:
@@ -160,7 +157,8 @@ def type1_task(
     sigma would decrease) or away; ``direction.grad_sigma`` is the gradient
     of sigma (the classifier gives it the sign of ``u^T J v``).
 
-    At the singularity (sigma below ``_SINGULAR``) every motion along
+    At the singularity (``direction.at_zero``: sigma below the classifier's
+    zero tolerance) every motion along
     v_s moves away, and c_i carries no information; instead, the task
     displacement along u_s that a virtual step along +-grad sigma produces
     (second order, the same for both signs) is compared with F*_s. If they
@@ -173,7 +171,7 @@ def type1_task(
     g_norm = math.sqrt(g @ g)
     F_s = float(direction.u @ F_star)
     force = blend(abs(F_s) / params.f_max, params.beta_force)
-    at_singularity = direction.sigma < _SINGULAR
+    at_singularity = direction.at_zero
     if g_norm < _TINY:
         qd_desired = np.zeros_like(qd)
         eta, c, toward = 0.0, 0.0, False

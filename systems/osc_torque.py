@@ -7,7 +7,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem, ValueProducer
 
 from singularity_osc.core import osc
+from singularity_osc.core.classification import TaskSplit
 from singularity_osc.core.robot_quantities import RobotQuantities
+from singularity_osc.core.strategies import SjsTask
 from singularity_osc.models import RobotInfo
 from singularity_osc.systems.validation import eval_finite
 
@@ -156,6 +158,12 @@ class OscTorque(LeafSystem):
     def get_output_port_unsaturated_actuation(self):
         return self._unsaturated
 
+    def _port_error(self, port: str, expected: str, value) -> ValueError:
+        return ValueError(
+            f"{self.get_name() or 'OscTorque'}: input port '{port}' must carry "
+            f"{expected}, got {type(value).__name__}"
+        )
+
     def _calc_torque(self, context: Context, value: AbstractValue) -> None:
         rq = self._robot_quantities.Eval(context)
         if not isinstance(rq, RobotQuantities) or rq.num_joints != self._n:
@@ -166,7 +174,18 @@ class OscTorque(LeafSystem):
         F_star = eval_finite(self._task_command, context)
         split = self._task_split.Eval(context) if self._variant == "paper" else None
         if split is not None:
-            tasks = (*self._type1.Eval(context), *self._type2.Eval(context))
+            if not isinstance(split, TaskSplit):
+                raise self._port_error("task_split", "a TaskSplit or None", split)
+            tasks = []
+            for port in (self._type1, self._type2):
+                port_tasks = port.Eval(context)
+                if not isinstance(port_tasks, tuple) or not all(
+                    isinstance(t, SjsTask) for t in port_tasks
+                ):
+                    raise self._port_error(
+                        port.get_name(), "a tuple of SjsTask", port_tasks
+                    )
+                tasks += port_tasks
             Gamma, N = osc.paper_task_torque(rq, split, F_star, tasks)
         elif self._variant == "damped":
             Lambda = osc.damped_inertia(rq, self._params.damped_lambda_min)

@@ -16,7 +16,12 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from singularity_osc.core.classification import TYPE1, TYPE2, Classification
+from singularity_osc.core.classification import (
+    TYPE1,
+    TYPE2,
+    Classification,
+    TaskSplit,
+)
 from singularity_osc.core.robot_quantities import RobotQuantities
 from singularity_osc.core.strategies import (
     SjsTask,
@@ -132,10 +137,11 @@ class _StrategyBase(LeafSystem):
                 f"RobotQuantities of {self._n} joints"
             )
         split = self._task_split.Eval(context)
-        if split is None:
+        if not isinstance(split, TaskSplit):
             raise ValueError(
-                f"{self._name()}: input port 'task_split' is None although the "
-                "classification has singular directions"
+                f"{self._name()}: input port 'task_split' must carry a TaskSplit "
+                f"when the classification has singular directions, got "
+                f"{type(split).__name__}"
             )
         F_star = eval_finite(self._task_command, context)
         return classification, directions, rq, split, F_star

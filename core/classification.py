@@ -12,7 +12,9 @@ Decisions (each tested in ``tests/test_classification.py``):
   A direction that overlaps last tick's singular subspace (squared projection
   above 1/2) stays singular until ``lambda_i > lambda_min (1 + hysteresis)``,
   so that the set does not chatter at the border.
-- Type: ``d_s = u_s^T (v_s^T H v_s)`` (eq. 7); Type 2 when ``|d_s| <= d_min``.
+- Type: ``d_s = u_s^T (v_s^T H v_s)`` (eq. 7); Type 2 when ``|d_s| <= d_min``,
+  with a band around ``d_min`` (``type_hysteresis``) inside which a direction
+  keeps last tick's type.
 - Degenerate singular values (relative gap below ``degeneracy_gap``, measured
   against ``sigma_1``) are classified by the search of ``core.degenerate``
   (paired form): Type 2 first, then Type 1.
@@ -79,6 +81,12 @@ class ClassifierParams:
             reading notes section 2: measured |d_s| 0.05-0.13 for the Type 1
             and < 1e-8 for the Type 2 families of both robots).
         hysteresis: relative margin on ``lambda_min`` for leaving.
+        type_hysteresis: relative band around ``d_min`` inside which a
+            direction keeps last tick's type (0.5: a Type 2 direction turns
+            Type 1 above 1.5 d_min, a Type 1 turns Type 2 below 0.5 d_min).
+            Near the PUMA wrist lock |d_s| grows as ~0.48 |q5|, so without a
+            band the type of a direction that drifts near d_min flips tick to
+            tick, and with it the strategy and the torque.
         degeneracy_gap: singular values closer than ``degeneracy_gap *
             sigma_1`` are degenerate (0.01: near the PUMA's double zero the
             two small singular values stay within it while the SVD's pairing
@@ -93,6 +101,7 @@ class ClassifierParams:
     lambda_min: float = 0.01
     d_min: float = 0.01
     hysteresis: float = 0.2
+    type_hysteresis: float = 0.5
     degeneracy_gap: float = 1e-2
     zero_tolerance: float = 1e-6
     search: SearchOptions = dataclasses.field(default_factory=SearchOptions)
@@ -104,6 +113,11 @@ class ClassifierParams:
         if not (np.isfinite(self.hysteresis) and self.hysteresis >= 0):
             raise ValueError(
                 f"ClassifierParams.hysteresis must be >= 0, got {self.hysteresis!r}"
+            )
+        h = self.type_hysteresis
+        if not (isinstance(h, int | float) and np.isfinite(h) and 0 <= h < 1):
+            raise ValueError(
+                f"ClassifierParams.type_hysteresis must be in [0, 1), got {h!r}"
             )
         if not 0 < self.warm_start_overlap <= 1:
             raise ValueError(
@@ -231,6 +245,20 @@ def contract_task(u: np.ndarray, H: np.ndarray) -> np.ndarray:
     """``sum_a u_a H[a]`` (n x n): the Hessian seen along task direction u."""
     n = H.shape[1]
     return (u @ H.reshape(6, n * n)).reshape(n, n)
+
+
+def _kind_with_hysteresis(
+    f: _Found, prev: SingularDirection, H: np.ndarray, params: ClassifierParams
+) -> int:
+    """A simple direction keeps last tick's type inside the band
+    ``d_min (1 -+ type_hysteresis)``: Type 2 becomes Type 1 only above
+    ``d_min (1 + type_hysteresis)``, Type 1 becomes Type 2 only below
+    ``d_min (1 - type_hysteresis)``."""
+    d = abs(float(f.v @ contract_task(f.u, H) @ f.v))
+    band = params.type_hysteresis * params.d_min
+    if prev.kind == TYPE2:
+        return TYPE1 if d > params.d_min + band else TYPE2
+    return TYPE2 if d < params.d_min - band else TYPE1
 
 
 def _kind(d: float, params: ClassifierParams) -> int:
@@ -490,10 +518,11 @@ def classify(
                 H, U[:, cluster], V[:, cluster], params, hints
             )
     zero = params.zero_tolerance * max(float(sigma[0]), np.finfo(float).tiny)
-    directions = [
-        _finish(f, prev, slot, J, H, Lambda_inv, zero)
-        for f, prev, slot in _assign_slots(found, previous)
-    ]
+    directions = []
+    for f, prev, slot in _assign_slots(found, previous):
+        if prev is not None and not f.degenerate and f.kind != prev.kind:
+            f.kind = _kind_with_hysteresis(f, prev, H, params)
+        directions.append(_finish(f, prev, slot, J, H, Lambda_inv, zero))
     directions.sort(key=lambda d: d.slot)
     return Classification(sigma, lambda_dir, mask, tuple(directions), params.lambda_min)
 

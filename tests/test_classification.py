@@ -680,3 +680,35 @@ def test_task_split_outside_the_neighbourhood_keeps_the_whole_task():
     )
     # With the full task, N_ns keeps only the self-motion (rank 1 for n = 7).
     assert np.linalg.matrix_rank(s.N_ns, tol=1e-9) == 1
+
+
+def test_type_hysteresis_keeps_a_drifting_wrist_direction_s_type():
+    """Near the PUMA wrist lock |d_s| ~ 0.48 |q5| crosses d_min = 0.01 at
+    q5 ~ 0.021: inside the band [0.5, 1.5] d_min a direction keeps last
+    tick's type, outside it takes the literal verdict of eq. (7)."""
+
+    def wrist(q5):
+        return quantities("puma560", puma("wrist_lock", q5=q5))
+
+    def single(c):
+        (d,) = c.directions
+        return d
+
+    params = ClassifierParams(lambda_min=0.02)
+    in_band = wrist(0.025)  # |d_s| ~ 0.012
+    literal = single(run(in_band, params))
+    assert literal.kind == TYPE1 and 0.005 < abs(literal.d_s) < 0.015
+    as_type2 = dataclasses.replace(literal, kind=TYPE2)
+    assert single(run(in_band, params, previous=(as_type2,))).kind == TYPE2
+    beyond = wrist(0.04)  # |d_s| ~ 0.019 > 1.5 d_min
+    assert single(run(beyond, params, previous=(as_type2,))).kind == TYPE1
+    # Type 1 -> Type 2 only below 0.5 d_min.
+    low = wrist(0.015)  # |d_s| ~ 0.007
+    as_type1 = dataclasses.replace(single(run(low, params)), kind=TYPE1)
+    assert abs(as_type1.d_s) > 0.005
+    assert single(run(low, params, previous=(as_type1,))).kind == TYPE1
+    lower = wrist(0.006)  # |d_s| ~ 0.003
+    assert single(run(lower, params, previous=(as_type1,))).kind == TYPE2
+    # Without the band the literal verdict is taken.
+    no_band = dataclasses.replace(params, type_hysteresis=0.0)
+    assert single(run(in_band, no_band, previous=(as_type2,))).kind == TYPE1

@@ -15,10 +15,10 @@ import argparse
 import sys
 
 from singularity_osc import __version__
-from singularity_osc.cli import bench, demo, inspect, simulate
+from singularity_osc.cli import bench, compare, demo, inspect, simulate
 from singularity_osc.cli.common import CliError
 
-_COMMANDS = (inspect, demo, simulate, bench)
+_COMMANDS = (inspect, demo, simulate, compare, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,539 @@
+"""``singularity-osc compare``: every paper scenario with every controller.
+
+Runs each shipped scenario with each controller variant (``paper``, ``plain``,
+``damped``) in parallel worker processes, each run written by
+``run_simulation`` into ``DIR/<scenario>_<variant>``, then prints one
+Markdown table of the runs and writes it as ``compare.csv`` and
+``compare.json`` in DIR. Every number in the table is read from the runs'
+``summary.json``. Everything is written into a temporary sibling folder first
+and moved into place at the end: an error leaves no (or, when DIR existed, an
+unchanged) output folder behind.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import csv
+import dataclasses
+import io
+import json
+import math
+import multiprocessing
+import os
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from singularity_osc.cli.common import CliError, check_robot_name
+from singularity_osc.core.osc import VARIANTS
+from singularity_osc.diagrams.scenarios import LoadScenario, scenario_names
+
+DEFAULT_OUT = Path("out") / "compare"
+TABLE_FILES = ("compare.csv", "compare.json")
+MISSING = "n/a"  # a value the summary does not have (JSON null: NaN, infinity)
+
+
+# --- the table (pure functions of the summaries) ------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Column:
+    """One column of the comparison table.
+
+    Attributes:
+        key: JSON key of the value.
+        header: Markdown and CSV header, with the unit in brackets.
+        unit: the unit ("" for text, "-" for a ratio).
+        value: the value, read from one run's summary.
+        fmt: format spec of a number in the Markdown table; None for text.
+    """
+
+    key: str
+    header: str
+    unit: str
+    value: Callable[[dict], object]
+    fmt: str | None = None
+
+
+def _field(summary: dict, key: str):
+    try:
+        return summary[key]
+    except KeyError:
+        who = f"{summary.get('scenario', '?')} ({summary.get('controller', '?')})"
+        raise ValueError(f"the summary of {who} has no {key!r}") from None
+
+
+def _number(x) -> float | None:
+    """A finite float, or None (the summary stores NaN and infinity as null)."""
+    if x is None or isinstance(x, bool):
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _peak(values) -> float | None:
+    """The largest of per-joint values; None if any is missing."""
+    values = [_number(v) for v in values]
+    if not values or any(v is None for v in values):
+        return None
+    return max(values)
+
+
+def _scaled(key: str, factor: float) -> Callable[[dict], float | None]:
+    def value(s: dict) -> float | None:
+        x = _number(_field(s, key))
+        return None if x is None else factor * x
+
+    return value
+
+
+def _at_paper_joint(key: str) -> Callable[[dict], float | None]:
+    def value(s: dict) -> float | None:
+        return _number(_field(s, key)[int(_field(s, "paper_joint")) - 1])
+
+    return value
+
+
+def _velocity_ratio(s: dict) -> float | None:
+    """max_j peak |q-dot_j| / v_limit_j."""
+    peaks = _field(s, "peak_abs_joint_velocity")
+    limits = _field(s, "velocity_limit")
+    ratios = [
+        None if _number(p) is None or not _number(v) else _number(p) / _number(v)
+        for p, v in zip(peaks, limits, strict=True)
+    ]
+    return _peak(ratios)
+
+
+COLUMNS: tuple[Column, ...] = (
+    Column("scenario", "scenario", "", lambda s: _field(s, "scenario")),
+    Column("controller", "controller", "", lambda s: _field(s, "controller")),
+    Column("duration_s", "duration [s]", "s", _scaled("duration", 1.0), ".2f"),
+    Column(
+        "paper_joint", "paper joint", "", lambda s: int(_field(s, "paper_joint")), "d"
+    ),
+    Column(
+        "peak_abs_torque_paper_joint_Nm",
+        "peak abs torque, paper joint [N m]",
+        "N m",
+        _at_paper_joint("peak_abs_torque"),
+        ".2f",
+    ),
+    Column(
+        "peak_abs_torque_Nm",
+        "peak abs torque, all joints [N m]",
+        "N m",
+        lambda s: _peak(_field(s, "peak_abs_torque")),
+        ".2f",
+    ),
+    Column(
+        "peak_torque_step_paper_joint_Nm_per_tick",
+        "peak torque step, paper joint [N m/tick]",
+        "N m/tick",
+        _scaled("peak_torque_step_paper_joint", 1.0),
+        ".3f",
+    ),
+    Column(
+        "peak_torque_step_Nm_per_tick",
+        "peak torque step, all joints [N m/tick]",
+        "N m/tick",
+        lambda s: _peak(_field(s, "peak_torque_step")),
+        ".3f",
+    ),
+    Column(
+        "peak_abs_joint_velocity_rad_per_s",
+        "peak abs joint velocity [rad/s]",
+        "rad/s",
+        lambda s: _peak(_field(s, "peak_abs_joint_velocity")),
+        ".3f",
+    ),
+    Column(
+        "peak_joint_velocity_to_limit",
+        "peak joint velocity / limit [-]",
+        "-",
+        _velocity_ratio,
+        ".3f",
+    ),
+    Column(
+        "ticks_at_torque_limit_percent",
+        "ticks at torque limit [%]",
+        "%",
+        _scaled("ticks_at_torque_limit_fraction", 100.0),
+        ".1f",
+    ),
+    Column(
+        "position_error_rms_mm",
+        "position error RMS [mm]",
+        "mm",
+        _scaled("position_error_rms", 1e3),
+        ".2f",
+    ),
+    Column(
+        "position_error_final_mm",
+        "position error final [mm]",
+        "mm",
+        _scaled("position_error_final", 1e3),
+        ".2f",
+    ),
+    Column(
+        "orientation_error_rms_rad",
+        "orientation error RMS [rad]",
+        "rad",
+        _scaled("orientation_error_rms", 1.0),
+        ".4f",
+    ),
+    Column(
+        "orientation_error_final_rad",
+        "orientation error final [rad]",
+        "rad",
+        _scaled("orientation_error_final", 1.0),
+        ".4f",
+    ),
+    Column(
+        "time_in_neighbourhood_s",
+        "time in neighbourhood [s]",
+        "s",
+        _scaled("time_in_neighbourhood", 1.0),
+        ".3f",
+    ),
+    Column("any_nan", "NaN", "", lambda s: bool(_field(s, "any_nan"))),
+    Column(
+        "real_time_factor",
+        "real-time factor [-]",
+        "-",
+        _scaled("real_time_factor", 1.0),
+        ".3f",
+    ),
+)
+
+
+def compare_table(summaries: Iterable[dict]) -> list[dict]:
+    """One row (column key -> value, ``COLUMNS`` order) per run summary.
+
+    Rows are ordered by scenario, then by variant (``VARIANTS`` order).
+    Numbers are in the columns' units; a value the summary stores as null
+    (NaN or infinity in the run) is None.
+
+    Raises:
+        ValueError: a summary lacks a key the table needs (naming the key).
+    """
+    rows = [{c.key: c.value(s) for c in COLUMNS} for s in summaries]
+
+    def order(row):
+        variant = row["controller"]
+        rank = VARIANTS.index(variant) if variant in VARIANTS else len(VARIANTS)
+        return (str(row["scenario"]), rank, str(variant))
+
+    return sorted(rows, key=order)
+
+
+def format_value(value, column: Column) -> str:
+    """The text of one cell (Markdown and CSV)."""
+    if value is None:
+        return MISSING
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if column.fmt is None:
+        return str(value)
+    return format(value, column.fmt)
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The rows as a Markdown table (numbers right-aligned, padded columns)."""
+    headers = [c.header for c in COLUMNS]
+    cells = [[format_value(r[c.key], c) for c in COLUMNS] for r in rows]
+    widths = [
+        max([len(h), 3, *(len(line[i]) for line in cells)])
+        for i, h in enumerate(headers)
+    ]
+    numeric = [c.fmt is not None for c in COLUMNS]
+
+    def line(texts):
+        padded = [
+            t.rjust(w) if right else t.ljust(w)
+            for t, w, right in zip(texts, widths, numeric, strict=True)
+        ]
+        return "| " + " | ".join(padded) + " |"
+
+    rule = [
+        "-" * (w - 1) + ":" if right else "-" * w
+        for w, right in zip(widths, numeric, strict=True)
+    ]
+    return "\n".join([line(headers), line(rule), *map(line, cells)]) + "\n"
+
+
+def csv_text(rows: list[dict]) -> str:
+    """The rows as CSV: the Markdown headers, numbers at full precision in the
+    columns' units, ``yes``/``no`` for NaN, empty for a missing value."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow([c.header for c in COLUMNS])
+    for r in rows:
+        writer.writerow([_csv_cell(r[c.key], c) for c in COLUMNS])
+    return buffer.getvalue()
+
+
+def _csv_cell(value, column: Column) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool) or column.fmt is None:
+        return format_value(value, column)
+    return repr(value)
+
+
+def json_text(rows: list[dict]) -> str:
+    """The rows as JSON: ``{"columns": [{key, header, unit}], "rows": [...]}``
+    (numbers in the columns' units, null for a missing value)."""
+    payload = {
+        "columns": [
+            {"key": c.key, "header": c.header, "unit": c.unit} for c in COLUMNS
+        ],
+        "rows": rows,
+    }
+    return json.dumps(payload, indent=2, allow_nan=False) + "\n"
+
+
+# --- the command --------------------------------------------------------------
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "compare",
+        help="run every scenario with every controller and tabulate the results",
+        description=__doc__.split("\n\n", 1)[1],
+    )
+    p.add_argument(
+        "--scenario",
+        action="append",
+        metavar="NAME",
+        help=f"only this scenario (repeatable): {', '.join(scenario_names())} "
+        "(default: all)",
+    )
+    p.add_argument(
+        "--robot",
+        action="append",
+        metavar="NAME",
+        help="only the scenarios of this robot (repeatable; default: all)",
+    )
+    p.add_argument(
+        "--duration",
+        metavar="S",
+        help="simulated time of every run [s] (default: each scenario's)",
+    )
+    p.add_argument(
+        "--workers",
+        metavar="K",
+        help=f"worker processes (default: the number of CPUs, {os.cpu_count()})",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help=f"output folder (default {DEFAULT_OUT})",
+    )
+    p.add_argument(
+        "--no-progress", action="store_true", help="no progress lines on stderr"
+    )
+    p.set_defaults(run=run)
+
+
+def _duration(text: str | None) -> float | None:
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise CliError(f"--duration expects seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise CliError(f"--duration must be a positive number of seconds, got {text!r}")
+    return value
+
+
+def _workers(text: str | None) -> int:
+    if text is None:
+        return os.cpu_count() or 1
+    try:
+        value = int(text)
+    except ValueError:
+        raise CliError(f"--workers expects an integer, got {text!r}") from None
+    if value < 1:
+        raise CliError(f"--workers must be at least 1, got {text!r}")
+    return value
+
+
+def _scenarios(names: list[str] | None, robots: list[str] | None) -> list[str]:
+    """The selected scenario names, checked (shipped order, no duplicates)."""
+    known = scenario_names()
+    for name in names or ():
+        if name not in known:
+            raise CliError(f"unknown scenario {name!r}; choose from {', '.join(known)}")
+    for robot in robots or ():
+        check_robot_name(robot)
+    selected = [n for n in known if names is None or n in names]
+    if robots is not None:
+        try:
+            selected = [n for n in selected if LoadScenario(name=n).robot in robots]
+        except ValueError as e:
+            raise CliError(str(e)) from None
+        if not selected:
+            raise CliError(f"no selected scenario runs robot {' or '.join(robots)}")
+    return selected
+
+
+def run_one(name: str, variant: str, duration: float | None, out_dir: str) -> float:
+    """Simulates shipped scenario ``name`` with ``variant`` into ``out_dir``
+    (``run_simulation``, no progress bar); returns the wall time [s]."""
+    from singularity_osc.diagrams.simulation import run_simulation
+
+    t0 = time.perf_counter()
+    run_simulation(
+        LoadScenario(name=name),
+        variant=variant,
+        duration=duration,
+        out_dir=out_dir,
+        progress=False,
+    )
+    return time.perf_counter() - t0
+
+
+def _init_worker() -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import logging
+
+    import pydrake.common  # noqa: F401  (routes Drake's log to ``logging``)
+
+    # Each run starts a headless Meshcat; its "listening" line is noise here.
+    logging.getLogger("drake").setLevel(logging.WARNING)
+
+
+def _stop(executor: concurrent.futures.ProcessPoolExecutor) -> None:
+    """Cancels the queued runs and ends the running ones (our own workers)."""
+    for process in list((getattr(executor, "_processes", None) or {}).values()):
+        if process.is_alive():
+            process.terminate()
+    executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _one_line(e: BaseException) -> str:
+    text = " ".join(str(e).split())
+    return text if isinstance(e, ValueError) else f"{type(e).__name__}: {text}"
+
+
+def _run_all(jobs, duration, staging: Path, workers: int, say) -> None:
+    total = len(jobs)
+    done = 0
+
+    def finished(job, wall: float) -> None:
+        nonlocal done
+        done += 1
+        say(f"[{done}/{total}] {job[0]} ({job[1]}) done in {wall:.1f} s")
+
+    def failed(job, e: BaseException) -> CliError:
+        return CliError(f"{job[0]} ({job[1]}) failed: {_one_line(e)}")
+
+    if workers == 1 or total == 1:
+        import logging
+
+        import pydrake.common  # noqa: F401  (routes Drake's log to ``logging``)
+
+        # In this process: quiet the per-run Meshcat line, as in the workers.
+        drake_logger = logging.getLogger("drake")
+        level = drake_logger.level
+        drake_logger.setLevel(max(level, logging.WARNING))
+        try:
+            for job in jobs:
+                try:
+                    out_dir = str(staging / f"{job[0]}_{job[1]}")
+                    wall = run_one(*job, duration, out_dir)
+                except Exception as e:
+                    raise failed(job, e) from None
+                finished(job, wall)
+        finally:
+            drake_logger.setLevel(level)
+        return
+    executor = concurrent.futures.ProcessPoolExecutor(
+        max_workers=min(workers, total),
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_init_worker,
+    )
+    try:
+        futures = {
+            executor.submit(
+                run_one, *job, duration, str(staging / f"{job[0]}_{job[1]}")
+            ): job
+            for job in jobs
+        }
+        for future in concurrent.futures.as_completed(futures):
+            job = futures[future]
+            try:
+                wall = future.result()
+            except Exception as e:
+                raise failed(job, e) from None
+            finished(job, wall)
+    except BaseException:
+        _stop(executor)
+        raise
+    executor.shutdown(wait=True)
+
+
+def _commit(staging: Path, out: Path) -> None:
+    """Moves the staged folder into place (renamed when ``out`` does not
+    exist; entry by entry, replacing ours only, when it does)."""
+    if not out.exists():
+        os.replace(staging, out)
+        return
+    for entry in staging.iterdir():
+        target = out / entry.name
+        if target.is_dir() and not target.is_symlink():
+            shutil.rmtree(target)
+        os.replace(entry, target)
+    staging.rmdir()
+
+
+def run(args) -> int:
+    duration = _duration(args.duration)
+    workers = _workers(args.workers)
+    names = _scenarios(args.scenario, args.robot)
+    out = args.out if args.out is not None else DEFAULT_OUT
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {out} exists and is not a folder")
+
+    def say(text: str) -> None:
+        if not args.no_progress:
+            print(f"compare: {text}", file=sys.stderr, flush=True)
+
+    jobs = [(name, variant) for name in names for variant in VARIANTS]
+    count = min(workers, len(jobs))
+    say(
+        f"{len(jobs)} runs ({len(names)} scenario{'s' if len(names) > 1 else ''} x "
+        f"{len(VARIANTS)} controllers) in {count} worker "
+        f"process{'es' if count > 1 else ''} -> {out}"
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(
+        tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent)
+    )
+    try:
+        os.chmod(staging, 0o755)
+        _run_all(jobs, duration, staging, workers, say)
+        summaries = [
+            json.loads((staging / f"{n}_{v}" / "summary.json").read_text())
+            for n, v in jobs
+        ]
+        try:
+            rows = compare_table(summaries)
+        except ValueError as e:
+            raise CliError(str(e)) from None
+        table = markdown_table(rows)
+        (staging / "compare.csv").write_text(csv_text(rows))
+        (staging / "compare.json").write_text(json_text(rows))
+        _commit(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    say(f"wrote {out / 'compare.csv'} and {out / 'compare.json'}")
+    sys.stdout.write(table)
+    return 0

@@ -21,13 +21,23 @@ from singularity_osc.cli.common import CliError
 _COMMANDS = (inspect, demo, simulate, compare, bench)
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line (``prog: error: message``), like ``CliError``;
+    ``--help`` still prints the usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="singularity-osc",
         description="Operational space control through kinematic singularities.",
     )
     parser.add_argument("--version", action="version", version=__version__)
-    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    subparsers = parser.add_subparsers(
+        dest="command", metavar="COMMAND", parser_class=_Parser
+    )
     subparsers.required = True
     for command in _COMMANDS:
         command.add_parser(subparsers)

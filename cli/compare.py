@@ -401,12 +401,6 @@ def run_one(name: str, variant: str, duration: float | None, out_dir: str) -> fl
 
 def _init_worker() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    import logging
-
-    import pydrake.common  # noqa: F401  (routes Drake's log to ``logging``)
-
-    # Each run starts a headless Meshcat; its "listening" line is noise here.
-    logging.getLogger("drake").setLevel(logging.WARNING)
 
 
 def _stop(executor: concurrent.futures.ProcessPoolExecutor) -> None:
@@ -435,24 +429,12 @@ def _run_all(jobs, duration, staging: Path, workers: int, say) -> None:
         return CliError(f"{job[0]} ({job[1]}) failed: {_one_line(e)}")
 
     if workers == 1 or total == 1:
-        import logging
-
-        import pydrake.common  # noqa: F401  (routes Drake's log to ``logging``)
-
-        # In this process: quiet the per-run Meshcat line, as in the workers.
-        drake_logger = logging.getLogger("drake")
-        level = drake_logger.level
-        drake_logger.setLevel(max(level, logging.WARNING))
-        try:
-            for job in jobs:
-                try:
-                    out_dir = str(staging / f"{job[0]}_{job[1]}")
-                    wall = run_one(*job, duration, out_dir)
-                except Exception as e:
-                    raise failed(job, e) from None
-                finished(job, wall)
-        finally:
-            drake_logger.setLevel(level)
+        for job in jobs:
+            try:
+                wall = run_one(*job, duration, str(staging / f"{job[0]}_{job[1]}"))
+            except Exception as e:
+                raise failed(job, e) from None
+            finished(job, wall)
         return
     executor = concurrent.futures.ProcessPoolExecutor(
         max_workers=min(workers, total),

@@ -311,6 +311,11 @@ class TaskTrajectory:
     def __init__(self, X0: RigidTransform, segments: Sequence[Segment] = ()):
         if not isinstance(X0, RigidTransform):
             raise ValueError(f"X0 must be a RigidTransform, got {type(X0).__name__}")
+        if not (np.all(np.isfinite(X0.GetAsMatrix4())) and X0.rotation().IsValid()):
+            raise ValueError(
+                "X0 must be a finite pose with an orthonormal rotation, got "
+                f"{X0.GetAsMatrix4().tolist()}"
+            )
         self._X0 = RigidTransform(X0)
         self._segments = tuple(segments)
         self._pieces: list[_Piece] = []

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
@@ -41,6 +42,25 @@ class ControllerParams:
     )
     osc: OscParams = dataclasses.field(default_factory=OscParams)
     control_period: float = 1e-3
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name == "control_period":
+                if not (
+                    isinstance(value, int | float)
+                    and math.isfinite(value)
+                    and value > 0
+                ):
+                    raise ValueError(
+                        "ControllerParams.control_period must be a positive "
+                        f"number [s], got {value!r}"
+                    )
+            elif not isinstance(value, f.default_factory):
+                raise ValueError(
+                    f"ControllerParams.{f.name} must be a "
+                    f"{f.default_factory.__name__}, got {type(value).__name__}"
+                )
 
 
 # Output ports every variant exports, and those only the paper's has.

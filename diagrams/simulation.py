@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.metadata
 import json
+import logging
 import math
 import os
 import platform
@@ -397,6 +398,18 @@ class _ProgressBar:
         if self._enabled:
             sys.stderr.write("\n")
             sys.stderr.flush()
+
+
+def start_recording_meshcat() -> Meshcat:
+    """A Meshcat used only to record a replay: started without Drake's
+    "listening for connections" INFO line (nobody is meant to connect)."""
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(max(level, logging.WARNING))
+    try:
+        return StartMeshcat()
+    finally:
+        logger.setLevel(level)
 
 
 @dataclasses.dataclass
@@ -821,7 +834,7 @@ def run_simulation(
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     live = meshcat is not None
     if meshcat is None:
-        meshcat = StartMeshcat()
+        meshcat = start_recording_meshcat()
     staging = Path(
         tempfile.mkdtemp(
             prefix=f".{out_dir.name}.", suffix=".partial", dir=out_dir.parent

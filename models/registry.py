@@ -108,7 +108,10 @@ def _as_tool_transform(tool_offset) -> RigidTransform:
         return RigidTransform()
     if isinstance(tool_offset, RigidTransform):
         return tool_offset
-    p = np.asarray(tool_offset, dtype=float)
+    try:
+        p = np.asarray(tool_offset, dtype=float)
+    except (TypeError, ValueError):
+        p = np.full(1, np.nan)
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise ValueError(
             f"tool_offset must be a RigidTransform or 3 finite numbers [m] "

@@ -32,6 +32,8 @@ class GravityCompensation(LeafSystem):
 
     def __init__(self, plant: MultibodyPlant):
         super().__init__()
+        if not plant.is_finalized():
+            raise ValueError("GravityCompensation: the plant must be finalized")
         self._plant = plant
         self._plant_context = plant.CreateDefaultContext()
         n = plant.num_positions()

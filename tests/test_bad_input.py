@@ -440,12 +440,6 @@ def test_controller_actuation_rejects_a_bad_input(variant, port):
         ),
     ],
 )
-@pytest.mark.xfail(
-    strict=True,
-    reason="TaskTrajectory accepts a start pose X0 with a NaN translation or a "
-    "non-orthonormal rotation; its desired_pose output is then malformed on "
-    "every tick (caught only downstream, by TaskControl)",
-)
 def test_task_trajectory_rejects_a_malformed_start(X0):
     with pytest.raises(ValueError, match="X0"):
         TaskTrajectory(X0, [Hold(1.0)])
@@ -485,24 +479,11 @@ def test_robot_model_frames():
         RobotModel(unfinalized, unfinalized_info.task_frame)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="GravityCompensation does not check its plant: an unfinalized plant "
-    "fails inside Drake with a RuntimeError (CreateDefaultContext before "
-    "Finalize), not a ValueError as RobotModel raises",
-)
 def test_gravity_compensation_needs_a_finalized_plant():
     plant = MultibodyPlant(0.0)
     add_robot(plant, PUMA)
     with pytest.raises(ValueError, match="finalized"):
         GravityCompensation(plant)
-
-
-NOT_NUMBERS = (
-    "tool_offset given a string or a mapping fails in np.asarray with numpy's "
-    "own message ('could not convert string to float' / a TypeError from "
-    "float()) instead of the ValueError naming tool_offset"
-)
 
 
 @pytest.mark.parametrize(
@@ -513,10 +494,8 @@ NOT_NUMBERS = (
         [[0.0, 0.0, 0.0]],
         [0.0, 0.0, math.nan],
         [math.inf, 0.0, 0.0],
-        pytest.param("abc", marks=pytest.mark.xfail(strict=True, reason=NOT_NUMBERS)),
-        pytest.param(
-            {"x": 0.1}, marks=pytest.mark.xfail(strict=True, reason=NOT_NUMBERS)
-        ),
+        "abc",
+        {"x": 0.1},
     ],
     ids=repr,
 )
@@ -581,15 +560,7 @@ NOT_STRICTLY_POSITIVE = {
     ("ClassifierParams", "warm_start_overlap"): (0.0, -0.5, 1.5, math.nan),  # (0, 1]
     ("Type1Params", "crossing_side"): (0, 2, math.nan),  # +1 or -1
 }
-NO_VALIDATION = {
-    ("ControllerParams", "control_period"): (
-        "ControllerParams has no __post_init__: control_period = 0, < 0, NaN "
-        "or inf is accepted; MakeController then fails in SingularityClassifier "
-        "('SingularityClassifier control_period must be ...', not naming "
-        "ControllerParams) for the paper variant, and builds plain/damped "
-        "controllers with it unchecked"
-    ),
-}
+NO_VALIDATION: dict[tuple[str, str], str] = {}
 
 
 def numeric_fields():
@@ -817,12 +788,6 @@ def test_cli_out_that_is_a_file(monkeypatch, capsys, tmp_path, command):
     assert out.read_text() == "mine"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="argparse's own usage errors (missing required option, unknown "
-    "option, mutually exclusive options) print the usage line(s) and then the "
-    "error: two or more lines on stderr",
-)
 @pytest.mark.parametrize(
     "argv",
     [
@@ -887,12 +852,6 @@ sys.exit(cli.main(sys.argv[1:]))
 """
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="simulate starts a headless Meshcat before the run, and Drake logs "
-    "'INFO:drake:Meshcat listening for connections at http://localhost:7000' "
-    "on stderr: a run that fails prints that line and then the error",
-)
 def test_a_run_that_fails_prints_one_line(tmp_path):
     out = tmp_path / "out"
     argv = ["simulate", "--scenario", "puma_multi", "--duration", "0.2"]

@@ -1,8 +1,16 @@
-"""``singularity-osc bench``: per-call cost of the kinematic core, of the
-classifier, and of sharing ``RobotQuantities`` inside a running Simulator.
+"""``singularity-osc bench``: the controller's cost per control tick inside
+a running simulation (the default), and the per-call cost of the kinematic
+core, of the classifier, and of sharing ``RobotQuantities``.
 
-Prints medians and 99th percentiles over many calls for each robot:
+Prints medians and 99th percentiles for each robot:
 
+- controller (the default; ``cli/bench_controller.py`` documents the
+  method): per 1 ms tick of a closed loop held at a regular, a
+  near-singular and a degenerate pose, the whole controller of each variant
+  (``paper``, ``plain``, ``damped``), the exclusive time of each system of
+  the paper controller and the plant step alone, with the ratio to
+  ``plain``; then the real-time factor of a tracking scenario per robot, and
+  the targets;
 - kinematics: one random configuration per call (inside the joint limits);
 - classifier: ``classify`` per tick on sequences of configurations that keep
   the case (regular, one direction near / at the singularity, the PUMA's
@@ -13,6 +21,9 @@ Prints medians and 99th percentiles over many calls for each robot:
   from a private plant context, against the plant with gravity compensation
   alone (and with the three consumers reading a constant, to separate their
   own cost from that of the quantities).
+
+``--section all`` runs every section; with ``--json`` its controller rows
+also carry ``"section": "controller"``.
 """
 
 from __future__ import annotations
@@ -27,6 +38,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import ConstantValueSource
 
+from singularity_osc.cli import bench_controller
 from singularity_osc.cli.common import CliError
 from singularity_osc.core import kinematics
 from singularity_osc.core.classification import ClassifierParams, classify
@@ -54,15 +66,24 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument(
         "--section",
-        choices=(*SECTIONS, "all"),
-        default="all",
-        help="which measurements to run (default: all)",
+        choices=("controller", *SECTIONS, "all"),
+        default="controller",
+        help="which measurements to run (default: controller)",
     )
     p.add_argument(
         "--calls",
         default="3000",
         metavar="N",
-        help="calls (or simulator steps) per measurement (default 3000)",
+        help="calls (or simulator steps) per measurement of the kinematics, "
+        "classifier and sharing sections (default 3000)",
+    )
+    p.add_argument(
+        "--ticks",
+        default=str(bench_controller.DEFAULT_TICKS),
+        metavar="N",
+        help="measured control ticks per run of the controller section, after "
+        f"{bench_controller.WARM_UP_TICKS} warm-up ticks "
+        f"(default {bench_controller.DEFAULT_TICKS})",
     )
     p.add_argument("--json", action="store_true", help="print a JSON list of rows")
     p.set_defaults(run=run)
@@ -412,14 +433,18 @@ SECTION_ROWS = {
 }
 
 
-def _parse_calls(text: str) -> int:
+def _parse_count(text: str, option: str) -> int:
     try:
-        calls = int(text)
+        count = int(text)
     except ValueError:
-        raise CliError(f"--calls expects an integer, got {text!r}") from None
-    if calls < 1:
-        raise CliError(f"--calls must be at least 1, got {calls}")
-    return calls
+        raise CliError(f"{option} expects an integer, got {text!r}") from None
+    if count < 1:
+        raise CliError(f"{option} must be at least 1, got {count}")
+    return count
+
+
+def _parse_calls(text: str) -> int:
+    return _parse_count(text, "--calls")
 
 
 def _print_table(rows: list[dict]) -> None:
@@ -448,13 +473,28 @@ def _print_table(rows: list[dict]) -> None:
 
 def run(args) -> int:
     calls = _parse_calls(args.calls)
-    sections = SECTIONS if args.section == "all" else (args.section,)
+    ticks = _parse_count(args.ticks, "--ticks")
+    sections = (*SECTIONS, "controller") if args.section == "all" else (args.section,)
     rows = []
     for section in sections:
-        for robot in robot_names():
-            rows += SECTION_ROWS[section](robot, calls)
+        if section in SECTION_ROWS:
+            for robot in robot_names():
+                rows += SECTION_ROWS[section](robot, calls)
+    controller = None
+    if "controller" in sections:
+        controller = bench_controller.controller_bench(
+            robot_names(), ticks, progress=bench_controller.stderr_progress
+        )
     if args.json:
+        if controller is not None:
+            extra = {"section": "controller"} if rows else {}
+            rows += [{**extra, **r} for r in bench_controller.json_rows(controller)]
         print(json.dumps(rows))
-    else:
+        return 0
+    if rows:
         _print_table(rows)
+    if controller is not None:
+        if rows:
+            print()
+        bench_controller.print_report(controller, ticks, bench_controller.WARM_UP_TICKS)
     return 0

@@ -27,6 +27,7 @@ from singularity_osc.systems.task_control import (
     eval_finite_pose,
     eval_robot_quantities,
 )
+from singularity_osc.systems.timing import timed
 from singularity_osc.systems.validation import eval_finite
 
 # Re-exported: the parameters belong to this system but live in core with the
@@ -199,12 +200,14 @@ class ExitTransition(LeafSystem):
             error,
         )
 
+    @timed(kind="update")
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         held, inside, rq, error = self._inputs(context)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
             update_exit_transition(held, inside, rq.V_WT, error, self._params)
         )
 
+    @timed
     def _calc_task_command(self, context: Context, output: BasicVector) -> None:
         held, inside, rq, error = self._inputs(context)
         x = ExitTransitionState(
@@ -229,5 +232,6 @@ class ExitTransition(LeafSystem):
             )
         )
 
+    @timed
     def _calc_exit_state(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(context.get_discrete_state(self._state_index).value()[:3])

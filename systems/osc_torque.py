@@ -11,6 +11,7 @@ from singularity_osc.core.classification import TaskSplit
 from singularity_osc.core.robot_quantities import RobotQuantities
 from singularity_osc.core.strategies import SjsTask
 from singularity_osc.models import RobotInfo
+from singularity_osc.systems.timing import timed
 from singularity_osc.systems.validation import eval_finite
 
 
@@ -164,6 +165,7 @@ class OscTorque(LeafSystem):
             f"{expected}, got {type(value).__name__}"
         )
 
+    @timed
     def _calc_torque(self, context: Context, value: AbstractValue) -> None:
         rq = self._robot_quantities.Eval(context)
         if not isinstance(rq, RobotQuantities) or rq.num_joints != self._n:

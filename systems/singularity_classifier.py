@@ -15,6 +15,7 @@ from singularity_osc.core.classification import (
     task_split,
 )
 from singularity_osc.core.robot_quantities import RobotQuantities
+from singularity_osc.systems.timing import timed
 from singularity_osc.systems.validation import require_positive
 
 
@@ -260,6 +261,7 @@ class SingularityClassifier(LeafSystem):
             )
         return rq
 
+    @timed(kind="update")
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         rq = self._input(context)
         previous = self._layout.unpack(self._stored(context), self._params.lambda_min)
@@ -276,11 +278,13 @@ class SingularityClassifier(LeafSystem):
         )
         discrete_state.set_value(self._state, self._layout.pack(result))
 
+    @timed
     def _calc_classification(self, context: Context, value: AbstractValue) -> None:
         value.set_value(
             self._layout.unpack(self._stored(context), self._params.lambda_min)
         )
 
+    @timed
     def _calc_task_split(self, context: Context, value: AbstractValue) -> None:
         c = self._classification.Eval(context)
         if not c.directions:

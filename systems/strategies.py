@@ -31,6 +31,7 @@ from singularity_osc.core.strategies import (
     type1_task,
     type2_task,
 )
+from singularity_osc.systems.timing import timed
 from singularity_osc.systems.validation import eval_finite, require_positive
 
 _SLOTS = 6
@@ -149,6 +150,7 @@ class _StrategyBase(LeafSystem):
     def _name(self) -> str:
         return self.get_name() or type(self).__name__
 
+    @timed
     def _calc_tasks_value(self, context: Context, value: AbstractValue) -> None:
         value.set_value(self._calc_tasks(context))
 
@@ -277,6 +279,7 @@ class Type2Strategy(_StrategyBase):
             sides[d.slot] = s if s != 0 else initial_type2_side(d, F_star)
         return sides
 
+    @timed(kind="update")
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         discrete_state.set_value(self._side, self._sides(context, self._read(context)))
 

@@ -10,9 +10,10 @@ import io
 import json
 import math
 
+import numpy as np
 import pytest
 
-from singularity_osc.cli import main
+from singularity_osc.cli import bench_controller, main
 from singularity_osc.models import robot_names
 
 REQUIRED = {"section", "robot", "case", "median_us", "p99_us"}
@@ -84,10 +85,173 @@ def test_text_table(capsys):
     assert len(out.splitlines()) == 1 + len(section_rows("kinematics"))
 
 
-@pytest.mark.parametrize("calls", ["0", "-5", "ten"])
-def test_bad_calls_is_a_one_line_error(capsys, calls):
-    code = main(["bench", "--section", "kinematics", f"--calls={calls}"])
+@pytest.mark.parametrize("option", ["--calls", "--ticks"])
+@pytest.mark.parametrize("count", ["0", "-5", "ten"])
+def test_bad_count_is_a_one_line_error(capsys, option, count):
+    code = main(["bench", "--section", "kinematics", f"{option}={count}"])
     out, err = capsys.readouterr()
     assert code == 2 and out == ""
     (line,) = err.strip().splitlines()
-    assert line.startswith("singularity-osc bench: error: --calls")
+    assert line.startswith(f"singularity-osc bench: error: {option}")
+
+
+# --- the controller section (the default) -----------------------------------
+
+
+@functools.cache
+def controller_output():
+    """stdout and stderr of the default section with 20 ticks (run once)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["bench", "--ticks", "20", "--json"])
+    assert code == 0
+    return out.getvalue(), err.getvalue()
+
+
+def test_controller_json_has_every_row_and_nothing_else():
+    out, err = controller_output()
+    rows = json.loads(out)  # the whole of stdout is one JSON list
+    assert isinstance(rows, list)
+    assert "bench controller:" in err  # progress went to stderr
+    timed = [r for r in rows if r["component"] != "scenario"]
+    scenarios = [r for r in rows if r["component"] == "scenario"]
+    keys = [(r["robot"], r["pose"], r["component"]) for r in timed]
+    assert len(keys) == len(set(keys))
+    assert set(keys) == {
+        (robot, pose, component)
+        for robot in robot_names()
+        for pose in ("regular", "neighbourhood", "degenerate")
+        for component in (
+            "controller_paper",
+            "controller_plain",
+            "controller_damped",
+            "plant_step",
+            "robot_model",
+            "singularity_classifier",
+            "task_control",
+            "exit_transition",
+            "type1_strategy",
+            "type2_strategy",
+            "osc_torque",
+        )
+    }
+    for r in timed:
+        assert set(r) == {
+            "robot",
+            "pose",
+            "component",
+            "median_us",
+            "p99_us",
+            "ratio_to_plain",
+        }, r
+    assert sorted(r["robot"] for r in scenarios) == sorted(robot_names())
+    for r in scenarios:
+        assert set(r) == {"robot", "component", "real_time_factor"}
+        assert math.isfinite(r["real_time_factor"]) and r["real_time_factor"] > 0
+
+
+def test_controller_numbers_are_finite_and_positive():
+    rows = json.loads(controller_output()[0])
+    for r in rows:
+        if r["component"] == "scenario":
+            continue
+        values = [r["median_us"], r["p99_us"], r["ratio_to_plain"]]
+        assert all(math.isfinite(v) for v in values), r
+        assert r["p99_us"] >= r["median_us"], r
+        # A system that a tick never calls has 0: the Type 1 strategy at a
+        # regular pose (nothing reads its tasks outside the neighbourhood).
+        may_be_zero = r["component"] in bench_controller.SYSTEMS and (
+            r["pose"] == "regular"
+        )
+        if may_be_zero:
+            assert r["median_us"] >= 0, r
+        else:
+            assert r["median_us"] > 0 and r["ratio_to_plain"] > 0, r
+        if r["component"] == "controller_plain":
+            assert r["ratio_to_plain"] == 1.0
+    regular = {
+        r["component"]: r
+        for r in rows
+        if r.get("pose") == "regular" and r["robot"] == "panda"
+    }
+    for name in bench_controller.SYSTEMS:
+        if name != "type1_strategy":
+            assert regular[name]["median_us"] > 0, name
+
+
+@pytest.mark.parametrize("robot", ["panda", "puma560"])
+def test_neighbourhood_poses_have_exactly_one_singular_direction(robot):
+    pose = bench_controller.bench_pose(robot, "neighbourhood")
+    (direction,) = bench_controller.classify_pose(robot, pose.q).directions
+    assert direction.kind == 1 and not direction.at_zero
+    regular = bench_controller.bench_pose(robot, "regular")
+    assert bench_controller.classify_pose(robot, regular.q).directions == ()
+    degenerate = bench_controller.bench_pose(robot, "degenerate")
+    c = bench_controller.classify_pose(robot, degenerate.q)
+    assert all(d.at_zero and d.degenerate for d in c.directions)
+
+
+def test_measurement_functions_run_on_a_few_ticks():
+    q = bench_controller.bench_pose("puma560", "degenerate").q
+    run = bench_controller.measure_controller("puma560", "paper", q, 5, 2)
+    for clock in (run.timings.wall, run.timings.cpu):
+        assert clock.shape == (5,) and np.all(clock > 0)
+    assert "in nbhd 100%" in run.case
+    systems = bench_controller.measure_systems("puma560", q, 5, 2)
+    assert set(systems.timings) == set(bench_controller.SYSTEMS)
+    # Every system runs at the double zero; the classifier at least for its
+    # update, its classification and its task split.
+    for t in systems.timings.values():
+        assert t.wall.shape == t.cpu.shape == (5,)
+        assert np.all(t.wall > 0)
+    assert systems.calls_per_tick["singularity_classifier"] >= 3
+    assert np.all(systems.controller.wall > 0)
+    plant = bench_controller.measure_plant_step("puma560", q, 5, 2)
+    assert plant.wall.shape == (5,) and np.all(plant.wall > 0)
+
+
+def test_panda_degenerate_run_stays_at_the_exact_singularity():
+    # Unlocked, the arm leaves sigma_min ~ 0 within ~5 ticks; the bench
+    # locks q4 and q5 in the simulated plant so that the kernel search runs
+    # on every measured tick.
+    pose = bench_controller.bench_pose("panda", "degenerate")
+    assert pose.locked == (3, 4)
+    run = bench_controller.measure_controller(
+        "panda", "paper", pose.q, 3, 10, pose.locked
+    )
+    assert "at zero 100%" in run.case
+
+
+def test_scenario_target_moves_with_min_jerk():
+    target = bench_controller.MinJerkTarget(
+        bench_controller.task_pose_at("panda", np.zeros(7)),
+        [(1.0, np.array([0.1, 0.0, 0.0])), (1.0, np.array([-0.1, 0.0, 0.0]))],
+    )
+    p0, v0, a0 = target.profile(0.0)
+    p_mid, v_mid, a_mid = target.profile(0.5)
+    p1, v1, _ = target.profile(1.0)
+    p_end, v_end, a_end = target.profile(2.5)
+    np.testing.assert_allclose(p0, 0.0)
+    np.testing.assert_allclose(v0, 0.0)
+    np.testing.assert_allclose(a0, 0.0)
+    np.testing.assert_allclose(p_mid, [0.05, 0.0, 0.0])
+    np.testing.assert_allclose(v_mid, [0.1 * 1.875, 0.0, 0.0])  # 15/8 d/T
+    np.testing.assert_allclose(a_mid, 0.0, atol=1e-12)
+    np.testing.assert_allclose(p1, [0.1, 0.0, 0.0])
+    np.testing.assert_allclose(v1, 0.0, atol=1e-12)
+    np.testing.assert_allclose(p_end, 0.0, atol=1e-12)
+    np.testing.assert_allclose(v_end, 0.0)
+    np.testing.assert_allclose(a_end, 0.0)
+
+
+def test_controller_text_report(capsys):
+    bench = bench_controller.controller_bench(
+        ["puma560"], ticks=3, warm_up=2, with_scenarios=False
+    )
+    bench_controller.print_report(bench, 3, 2)
+    out = capsys.readouterr().out
+    assert "elbow_lock, q3 = Q3_ELBOW_LOCK + 0.05: 1 singular direction" in out
+    assert "exactly one singular direction, as intended" in out
+    assert out.count("controller_paper") == 3
+    assert "targets (judged on wall time):" in out
+    assert "puma560 degenerate: singularity_classifier < 1 ms" in out

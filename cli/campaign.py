@@ -1,0 +1,202 @@
+"""``singularity-osc campaign``: many short random runs through singularities.
+
+Each trial starts the paper's controller at a random posture (30 % exactly
+singular) and moves it to a random goal pose (40 % unreachable) in 1 s, then
+holds it (1.5 s per run by default). Prints one table (or, with --json, one
+JSON object): runs, runs that crossed a singular neighbourhood, NaN runs,
+torque- and joint-limit violations, the worst per-tick torque change, the
+worst final error on reachable goals, and the classifier's verdict changes
+under SVD sign flips. Trials are reproducible from (--seed, index); they run
+in local worker processes, or on a Dask cluster with --dask-scheduler (needs
+the optional extra: pip install 'singularity-osc[dask]').
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+from singularity_osc.cli.common import CliError, check_robot_name
+
+DEFAULT_DURATION = 1.5  # [s], as diagrams.campaign.DEFAULT_DURATION
+DEFAULT_DASK_TIMEOUT = 10.0  # [s]
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "campaign",
+        help="random runs through singular neighbourhoods, one summary table",
+        description=__doc__.split("\n\n", 1)[1],
+    )
+    p.add_argument("--robot", required=True, metavar="R", help="panda | puma560")
+    p.add_argument("--trials", required=True, metavar="N", help="number of runs")
+    p.add_argument("--seed", default="0", metavar="S", help="campaign seed (0)")
+    p.add_argument(
+        "--workers",
+        metavar="K",
+        help=f"local worker processes (default: os.cpu_count() = {os.cpu_count()}; "
+        "not used with --dask-scheduler)",
+    )
+    p.add_argument(
+        "--dask-scheduler",
+        metavar="ADDRESS",
+        help="run the trials on this Dask scheduler (e.g. tcp://host:8786)",
+    )
+    p.add_argument(
+        "--dask-timeout",
+        default=str(DEFAULT_DASK_TIMEOUT),
+        metavar="S",
+        help=f"seconds to wait for the scheduler and a worker "
+        f"({DEFAULT_DASK_TIMEOUT:g})",
+    )
+    p.add_argument(
+        "--duration",
+        default=str(DEFAULT_DURATION),
+        metavar="S",
+        help=f"simulated time per run [s] ({DEFAULT_DURATION:g})",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--out", type=Path, metavar="FILE", help="also write summary and trials (JSON)"
+    )
+    p.add_argument(
+        "--no-progress", action="store_true", help="no progress bar on stderr"
+    )
+    p.set_defaults(run=run)
+
+
+def _integer(text: str, option: str, minimum: int) -> int:
+    try:
+        value = int(text)
+    except (TypeError, ValueError):
+        raise CliError(f"{option} expects an integer, got {text!r}") from None
+    if value < minimum:
+        raise CliError(f"{option} must be >= {minimum}, got {value}")
+    return value
+
+
+def _seconds(text: str, option: str) -> float:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise CliError(f"{option} expects seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise CliError(f"{option} must be a positive number of seconds, got {text!r}")
+    return value
+
+
+def _json_ready(x):
+    if isinstance(x, dict):
+        return {k: _json_ready(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_ready(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None  # JSON has no NaN or infinity
+    return x
+
+
+def run(args) -> int:
+    robot = check_robot_name(args.robot)
+    trials = _integer(args.trials, "--trials", 1)
+    seed = _integer(args.seed, "--seed", 0)
+    workers = (
+        _integer(args.workers, "--workers", 1)
+        if args.workers is not None
+        else os.cpu_count() or 1
+    )
+    duration = _seconds(args.duration, "--duration")
+    timeout = _seconds(args.dask_timeout, "--dask-timeout")
+    if args.out is not None and args.out.is_dir():
+        raise CliError(f"--out {args.out} is a folder; give a file name")
+
+    # Imported here: the campaign pulls in the controller and pydrake.
+    from singularity_osc.diagrams import campaign
+
+    try:
+        summary, results = campaign.run_campaign(
+            robot,
+            trials,
+            seed=seed,
+            duration=duration,
+            workers=workers,
+            dask_scheduler=args.dask_scheduler,
+            dask_timeout=timeout,
+            progress=not args.no_progress,
+        )
+    except (campaign.CampaignError, ValueError) as e:
+        raise CliError(str(e)) from None
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        document = _json_ready({"summary": summary, "trials": results})
+        args.out.write_text(json.dumps(document, indent=1) + "\n")
+    if args.json:
+        print(json.dumps(_json_ready(summary), allow_nan=False))
+    else:
+        _print_table(summary)
+    return 0
+
+
+def _fmt(x, unit: str = "", scale: float = 1.0, digits: int = 3) -> str:
+    if x is None:
+        return "-"
+    return f"{x * scale:.{digits}g}{unit}"
+
+
+def _print_table(s: dict) -> None:
+    rows = [
+        ("runs", f"{s['trials']}"),
+        ("  singular starts", f"{s['starts_singular']}"),
+        ("  unreachable goals", f"{s['unreachable_goals']}"),
+        ("crossed a singular neighbourhood", f"{s['crossed_neighbourhood']}"),
+        ("NaN runs", f"{s['nan_runs']} ({s['failed_runs']} raised)"),
+        ("torque-limit violations", f"{s['torque_limit_violations']}"),
+        ("joint-limit violations", f"{s['joint_limit_violations']}"),
+        ("  runs touching a joint limit", f"{s['runs_at_joint_limit']}"),
+        (
+            "worst torque step",
+            f"{_fmt(s['worst_torque_step'], ' N m/tick')} "
+            f"(trial {s['worst_torque_step_trial']})",
+        ),
+        (
+            "  worst with no joint clipped",
+            f"{_fmt(s['worst_unsaturated_torque_step'], ' N m/tick')} "
+            f"(trial {s['worst_unsaturated_torque_step_trial']})",
+        ),
+        (
+            "  largest step of a run at",
+            ", ".join(
+                f"{event or 'other'} {count}"
+                for event, count in s["max_torque_step_events"].items()
+            ),
+        ),
+        (
+            "worst final error, reachable goals",
+            f"{_fmt(s['worst_final_error_reachable'], ' mm', 1e3)}, "
+            f"{_fmt(s['worst_final_orientation_error_reachable'], ' rad')} "
+            f"(trial {s['worst_final_error_reachable_trial']})",
+        ),
+        (
+            "verdict changes under SVD sign flips",
+            f"{s['verdict_changes_under_sign_flip']} of {s['sign_flip_checks']}",
+        ),
+    ]
+    if "wall_time_s" in s:
+        rows.append(
+            (
+                "wall time",
+                f"{s['wall_time_s']:.1f} s ({s['runs_per_second']:.3g} runs/s, "
+                f"{s['runner']})",
+            )
+        )
+    width = max(len(r[0]) for r in rows)
+    print(
+        f"campaign {s['robot']}: seed {s['seed']}, {s['duration']:g} s per run, "
+        "paper controller"
+    )
+    for name, value in rows:
+        print(f"  {name:<{width}}  {value}")
+    for e in s["errors"]:
+        print(f"  error: {e}", file=sys.stderr)

@@ -23,12 +23,12 @@ from singularity_osc.core.task_control import (
     update_exit_transition,
     velocity_saturated_command,
 )
-from singularity_osc.systems.task_control import (
+from singularity_osc.systems.timing import timed
+from singularity_osc.systems.validation import (
+    eval_finite,
     eval_finite_pose,
     eval_robot_quantities,
 )
-from singularity_osc.systems.timing import timed
-from singularity_osc.systems.validation import eval_finite
 
 # Re-exported: the parameters belong to this system but live in core with the
 # math, so that a configuration can be loaded without pydrake.systems.
@@ -182,14 +182,21 @@ class ExitTransition(LeafSystem):
         )
 
     def _inputs(self, context: Context):
-        """(held state, inside, robot quantities, cached pose-error thunk)."""
+        """(held state, inside, robot quantities, cached pose-error thunk).
+
+        Every input is checked on every call, also those that the current
+        mode does not use, so that a bad input is reported where it enters.
+        """
         rq = eval_robot_quantities(self._robot_quantities, context)
+        X_WD = eval_finite_pose(self._desired_pose, context)
+        eval_finite(self._pd_task_command, context)
+        if self._desired_velocity.HasValue(context):
+            eval_finite(self._desired_velocity, context)
         memo = []
 
         def error():
             # Evaluated only in exit mode, and at most once per call.
             if not memo:
-                X_WD = eval_finite_pose(self._desired_pose, context)
                 memo.append(pose_error(rq.X_WT, X_WD))
             return memo[0]
 

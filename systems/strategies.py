@@ -121,7 +121,16 @@ class _StrategyBase(LeafSystem):
         return out
 
     def _read(self, context: Context):
-        """The inputs, checked; None when no direction of this type exists."""
+        """The inputs, checked (every one, on every call, so that a bad input is
+        reported where it enters); None when no direction of this type exists.
+        """
+        rq = self._robot_quantities.Eval(context)
+        if not isinstance(rq, RobotQuantities) or rq.num_joints != self._n:
+            raise ValueError(
+                f"{self._name()}: input port 'robot_quantities' must carry "
+                f"RobotQuantities of {self._n} joints"
+            )
+        F_star = eval_finite(self._task_command, context)
         classification = self._classification.Eval(context)
         if not isinstance(classification, Classification):
             raise ValueError(
@@ -131,12 +140,6 @@ class _StrategyBase(LeafSystem):
         directions = [d for d in classification.directions if d.kind == self._kind]
         if not directions:
             return None
-        rq = self._robot_quantities.Eval(context)
-        if not isinstance(rq, RobotQuantities) or rq.num_joints != self._n:
-            raise ValueError(
-                f"{self._name()}: input port 'robot_quantities' must carry "
-                f"RobotQuantities of {self._n} joints"
-            )
         split = self._task_split.Eval(context)
         if not isinstance(split, TaskSplit):
             raise ValueError(
@@ -144,7 +147,6 @@ class _StrategyBase(LeafSystem):
                 f"when the classification has singular directions, got "
                 f"{type(split).__name__}"
             )
-        F_star = eval_finite(self._task_command, context)
         return classification, directions, rq, split, F_star
 
     def _name(self) -> str:

@@ -2,58 +2,19 @@
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, InputPort, LeafSystem
 
-from singularity_osc.core.robot_quantities import RobotQuantities
 from singularity_osc.core.task_control import TaskGains, pd_task_command
 from singularity_osc.systems.timing import timed
-from singularity_osc.systems.validation import eval_finite
+from singularity_osc.systems.validation import (
+    eval_finite,
+    eval_finite_pose,
+    eval_robot_quantities,
+)
 
 _DEFAULT_GAINS = TaskGains()
-
-
-def _system_name(port: InputPort) -> str:
-    system = port.get_system()
-    return system.get_name() or type(system).__name__
-
-
-def eval_robot_quantities(port: InputPort, context: Context) -> RobotQuantities:
-    """``port.Eval(context)`` for a ``robot_quantities`` port (read-only).
-
-    Raises:
-        ValueError: naming the system and the port, if the value is not a
-            ``RobotQuantities``.
-    """
-    rq = port.Eval(context)
-    if not isinstance(rq, RobotQuantities):
-        raise ValueError(
-            f"{_system_name(port)}: input port '{port.get_name()}' must carry "
-            f"RobotQuantities, got {type(rq).__name__}"
-        )
-    return rq
-
-
-def eval_finite_pose(port: InputPort, context: Context) -> RigidTransform:
-    """``port.Eval(context)`` for a ``RigidTransform`` port, refusing bad poses.
-
-    pydrake's release build does not check a ``RotationMatrix`` on
-    construction, so a non-orthonormal or NaN rotation can reach a port.
-
-    Raises:
-        ValueError: naming the system and the port, if the translation is not
-            finite or the rotation is not a valid rotation matrix.
-    """
-    X = port.Eval(context)
-    if not (np.isfinite(X.translation()).all() and X.rotation().IsValid()):
-        raise ValueError(
-            f"{_system_name(port)}: input port '{port.get_name()}' is not a "
-            "finite rigid transform with an orthonormal rotation: "
-            f"{X.GetAsMatrix34().tolist()}"
-        )
-    return X
 
 
 class TaskControl(LeafSystem):

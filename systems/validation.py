@@ -3,7 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, InputPort
+
+from singularity_osc.core.robot_quantities import RobotQuantities
+
+
+def _system_name(port: InputPort) -> str:
+    system = port.get_system()
+    return system.get_name() or type(system).__name__
 
 
 def eval_finite(port: InputPort, context: Context) -> np.ndarray:
@@ -16,11 +24,46 @@ def eval_finite(port: InputPort, context: Context) -> np.ndarray:
     if not np.all(np.isfinite(value)):
         bad = np.flatnonzero(~np.isfinite(value))
         raise ValueError(
-            f"{port.get_system().get_name() or type(port.get_system()).__name__}: "
-            f"input port '{port.get_name()}' has non-finite entries at {bad.tolist()}: "
-            f"{value[bad].tolist()}"
+            f"{_system_name(port)}: input port '{port.get_name()}' has non-finite "
+            f"entries at {bad.tolist()}: {value[bad].tolist()}"
         )
     return value
+
+
+def eval_robot_quantities(port: InputPort, context: Context) -> RobotQuantities:
+    """``port.Eval(context)`` for a ``robot_quantities`` port (read-only).
+
+    Raises:
+        ValueError: naming the system and the port, if the value is not a
+            ``RobotQuantities``.
+    """
+    rq = port.Eval(context)
+    if not isinstance(rq, RobotQuantities):
+        raise ValueError(
+            f"{_system_name(port)}: input port '{port.get_name()}' must carry "
+            f"RobotQuantities, got {type(rq).__name__}"
+        )
+    return rq
+
+
+def eval_finite_pose(port: InputPort, context: Context) -> RigidTransform:
+    """``port.Eval(context)`` for a ``RigidTransform`` port, refusing bad poses.
+
+    pydrake's release build does not check a ``RotationMatrix`` on
+    construction, so a non-orthonormal or NaN rotation can reach a port.
+
+    Raises:
+        ValueError: naming the system and the port, if the translation is not
+            finite or the rotation is not a valid rotation matrix.
+    """
+    X = port.Eval(context)
+    if not (np.isfinite(X.translation()).all() and X.rotation().IsValid()):
+        raise ValueError(
+            f"{_system_name(port)}: input port '{port.get_name()}' is not a "
+            "finite rigid transform with an orthonormal rotation: "
+            f"{X.GetAsMatrix34().tolist()}"
+        )
+    return X
 
 
 def require_positive(name: str, value: float) -> float:

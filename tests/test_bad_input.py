@@ -53,10 +53,6 @@ ZERO6 = np.zeros(6)
 Q_PUMA = "0.3,0.4,-1.5,0.2,0.5,-0.2"
 
 # A check that reads an input only in some modes accepts a NaN there.
-LAZY = (
-    "the system evaluates (and so checks) this input only when it uses it: "
-    "a NaN or infinity here raises nothing and is silently ignored"
-)
 
 
 # --- valid inputs ---------------------------------------------------------------
@@ -229,39 +225,12 @@ CASES = {
     },
 }
 
-# The paper controller's type1_active / type2_active outputs have direct
-# feedthrough from every input, through the strategies.
-LAZY_STRATEGIES = (
-    "type1_active and type2_active of the paper controller return zeros "
-    "without an error: with no singular direction of their type the "
-    "strategies return before evaluating robot_quantities and task_command "
-    "(actuation itself does raise)"
-)
-# (case, port) pairs whose NaN is not rejected today.
-UNCHECKED = {
-    **{
-        ("MakeController[paper]", port): LAZY_STRATEGIES
-        for port in ("estimated_state", "desired_velocity", "desired_acceleration")
-    },
-    ("ExitTransition[normal]", "desired_velocity"): LAZY
-    + " (normal mode passes pd_task_command through)",
-    ("ExitTransition[exit]", "pd_task_command"): LAZY
-    + " (exit mode does not read pd_task_command)",
-    ("Type1Strategy[regular]", "task_command"): LAZY
-    + " (no Type 1 direction: _read returns before evaluating task_command)",
-    ("Type2Strategy[regular]", "task_command"): LAZY
-    + " (no Type 2 direction: _read returns before evaluating task_command)",
-}
-
 
 def vector_cases():
     cases = []
     for case, (_, ports) in CASES.items():
         for port in ports:
-            marks = ()
-            if (case, port) in UNCHECKED:
-                marks = pytest.mark.xfail(strict=True, reason=UNCHECKED[case, port])
-            cases.append(pytest.param(case, port, marks=marks, id=f"{case}-{port}"))
+            cases.append(pytest.param(case, port, id=f"{case}-{port}"))
     return cases
 
 
@@ -386,18 +355,9 @@ def bad_pose(kind: str) -> RigidTransform:
 
 GOAL_CASES = [
     "TaskControl",
-    pytest.param(
-        "ExitTransition[normal]",
-        marks=pytest.mark.xfail(
-            strict=True,
-            reason=LAZY + " (normal mode does not read desired_pose)",
-        ),
-    ),
+    "ExitTransition[normal]",
     "ExitTransition[exit]",
-    pytest.param(
-        "MakeController[paper]",
-        marks=pytest.mark.xfail(strict=True, reason=LAZY_STRATEGIES),
-    ),
+    "MakeController[paper]",
     "MakeController[plain]",
     "MakeController[damped]",
 ]

@@ -181,17 +181,21 @@ class ExitTransition(LeafSystem):
             context.get_discrete_state(self._state_index).CopyToVector()
         )
 
-    def _inputs(self, context: Context):
+    def _inputs(self, context: Context, *, check_all: bool = True):
         """(held state, inside, robot quantities, cached pose-error thunk).
 
-        Every input is checked on every call, also those that the current
-        mode does not use, so that a bad input is reported where it enters.
+        With ``check_all`` every input is checked, also those that the
+        current mode does not use, so that a bad input is reported where it
+        enters; the update leaves out the two it never reads (the task
+        command and the goal velocity depend on time: reading them in the
+        update phase would compute them once more per tick).
         """
         rq = eval_robot_quantities(self._robot_quantities, context)
         X_WD = eval_finite_pose(self._desired_pose, context)
-        eval_finite(self._pd_task_command, context)
-        if self._desired_velocity.HasValue(context):
-            eval_finite(self._desired_velocity, context)
+        if check_all:
+            eval_finite(self._pd_task_command, context)
+            if self._desired_velocity.HasValue(context):
+                eval_finite(self._desired_velocity, context)
         memo = []
 
         def error():
@@ -209,7 +213,7 @@ class ExitTransition(LeafSystem):
 
     @timed(kind="update")
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        held, inside, rq, error = self._inputs(context)
+        held, inside, rq, error = self._inputs(context, check_all=False)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
             update_exit_transition(held, inside, rq.V_WT, error, self._params)
         )

@@ -283,7 +283,27 @@ class Type2Strategy(_StrategyBase):
 
     @timed(kind="update")
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        discrete_state.set_value(self._side, self._sides(context, self._read(context)))
+        # Reads the task command only when a slot needs a first side: the
+        # command depends on time (the desired trajectory), so reading it in
+        # the update phase would compute it once more per tick.
+        stored = context.get_discrete_state(self._side).value()
+        classification = self._classification.Eval(context)
+        if not isinstance(classification, Classification):
+            raise ValueError(
+                f"{self._name()}: input port 'classification' must carry a "
+                f"Classification, got {type(classification).__name__}"
+            )
+        sides = np.zeros(_SLOTS)
+        directions = [d for d in classification.directions if d.kind == self._kind]
+        F_star = None
+        for d in directions:
+            if stored[d.slot] != 0:
+                sides[d.slot] = stored[d.slot]
+                continue
+            if F_star is None:
+                F_star = eval_finite(self._task_command, context)
+            sides[d.slot] = initial_type2_side(d, F_star)
+        discrete_state.set_value(self._side, sides)
 
     def _calc_tasks(self, context: Context) -> tuple[SjsTask, ...]:
         inputs = self._read(context)

@@ -713,15 +713,15 @@ def write_plots(path: Path, run: SimulationRun, compare: SimulationRun | None) -
     (the inverse task inertia along the SVD directions, ``lambda_per_direction``)
     with ``lambda_min`` and the active strategies shaded (type 1 red, type 2
     green, both yellow, exit grey), and the torque of the paper's joint."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
+    # A bare Figure (no pyplot): no global backend switch, so a notebook's
+    # inline plots keep working after a run.
+    from matplotlib.figure import Figure
 
     h, log = run.handles, run.log
     t = log["time"]
     j = h.scenario.paper_joint
-    fig, axes = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
+    fig = Figure(figsize=(9, 11))
+    axes = fig.subplots(4, 1, sharex=True)
     ax = axes[0]
     for k, (name, color) in enumerate(zip("xyz", ("C0", "C1", "C2"), strict=True)):
         ax.plot(t, log["task_pose"][:, k], color=color, label=name)
@@ -763,7 +763,6 @@ def write_plots(path: Path, run: SimulationRun, compare: SimulationRun | None) -
     ax.legend(loc="upper right", fontsize="small")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 # --- the run that writes the files -----------------------------------------------

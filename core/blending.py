@@ -33,6 +33,12 @@ def blend(x, beta: float):
     beta_value = float(beta)
     if not math.isfinite(beta_value) or beta_value <= 0.0:
         raise ValueError(f"beta must be a positive finite number, got {beta!r}")
+    if isinstance(x, float | int) and beta_value >= _SERIES_BETA:
+        # Scalar fast path (the strategies call it per direction and tick).
+        if x != x:
+            return math.nan
+        s = math.sin(0.5 * math.pi * min(max(float(x), 0.0), 1.0))
+        return math.expm1(-beta_value * s) / math.expm1(-beta_value)
     s = np.sin(0.5 * np.pi * np.clip(np.asarray(x, dtype=float), 0.0, 1.0))
     if beta_value < _SERIES_BETA:
         w = s + 0.5 * beta_value * s * (1.0 - s)

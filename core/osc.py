@@ -95,15 +95,16 @@ def paper_task_torque(
     """
     F_ns = split.Lambda_ns @ (split.U_ns.T @ (F_star - rq.Jdot_v))
     Gamma = split.J_ns.T @ F_ns
-    J_c = split.J_ns
+    N = split.N_ns
     if tasks:
         J_sjs = np.stack([t.v for t in tasks]) @ split.N_ns
         gamma = np.array([t.gamma for t in tasks])
-        Lambda_sjs = _inv(J_sjs @ rq.A_inv @ J_sjs.T)
+        AJt = rq.A_inv @ J_sjs.T
+        Lambda_sjs = _inv(J_sjs @ AJt)
         Gamma = Gamma + J_sjs.T @ (Lambda_sjs @ gamma)
-        J_c = np.vstack((J_c, J_sjs))
-    Lambda_c = _inv(J_c @ rq.A_inv @ J_c.T)
-    N = np.eye(rq.num_joints) - rq.A_inv @ J_c.T @ Lambda_c @ J_c
+        # J_sjs A^-1 J_ns^T = 0 (N_ns is dynamically consistent), so the
+        # null space of [J_ns; J_sjs] is N_ns with the J_sjs part removed.
+        N = N - AJt @ Lambda_sjs @ J_sjs
     return Gamma, N
 
 

@@ -21,7 +21,9 @@ def eval_finite(port: InputPort, context: Context) -> np.ndarray:
         ValueError: naming the system and the port, and the offending entries.
     """
     value = port.Eval(context)
-    if not np.all(np.isfinite(value)):
+    # The sum is finite when every entry is (one reduction instead of two);
+    # only a non-finite sum, rarely an overflow, takes the exact check.
+    if not np.isfinite(value.sum()) and not np.isfinite(value).all():
         bad = np.flatnonzero(~np.isfinite(value))
         raise ValueError(
             f"{_system_name(port)}: input port '{port.get_name()}' has non-finite "

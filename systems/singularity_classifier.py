@@ -293,9 +293,7 @@ class SingularityClassifier(LeafSystem):
 
     @timed
     def _calc_classification(self, context: Context, value: AbstractValue) -> None:
-        value.set_value(
-            self._unpacked(context)
-        )
+        value.set_value(self._unpacked(context))
 
     @timed
     def _calc_task_split(self, context: Context, value: AbstractValue) -> None:

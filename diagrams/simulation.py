@@ -556,6 +556,32 @@ def _collect_log(h: SimulationHandles, context: Context) -> dict[str, np.ndarray
 # --- summary ---------------------------------------------------------------------
 
 
+SWITCH_WINDOW = 5  # [ticks] around a neighbourhood entry or exit
+
+
+def _switch_steps(tau: np.ndarray, inside: np.ndarray) -> dict:
+    """The largest per-tick torque change (per joint) within
+    ``SWITCH_WINDOW`` ticks of each entry into and exit from the singular
+    neighbourhood, and the number of entries and exits: the switches of the
+    torque law, where discontinuities would show."""
+    inside = np.asarray(inside, dtype=bool)
+    step = np.abs(np.diff(tau, axis=0))
+    changes = np.flatnonzero(inside[1:] != inside[:-1])  # step index k: k -> k+1
+    out = {}
+    entering = inside[changes + 1]
+    for name, count, keep in (
+        ("entry", "entries", entering),
+        ("exit", "exits", ~entering),
+    ):
+        peak = np.zeros(tau.shape[1])
+        for k in changes[keep]:
+            window = step[max(0, k - SWITCH_WINDOW) : k + SWITCH_WINDOW + 1]
+            peak = np.maximum(peak, window.max(axis=0))
+        out[f"neighbourhood_{count}"] = int(np.count_nonzero(keep))
+        out[f"peak_torque_step_at_{name}"] = peak.tolist()
+    return out
+
+
 def _intervals(t: np.ndarray, active: np.ndarray, dt: float) -> list[list[float]]:
     """[[t_first, t_last + dt], ...] of the runs of consecutive active ticks."""
     active = np.asarray(active, dtype=bool)
@@ -605,6 +631,10 @@ def summarize(run: SimulationRun) -> dict:
       ``u_s`` (logged per tick from the classification) removed; outside the
       neighbourhood ``e_ns = e``.
     - ``time_in_neighbourhood``: ticks with ``in_neighbourhood`` times 1 ms.
+    - ``peak_torque_step_at_entry`` / ``_at_exit``: per joint, the largest
+      per-tick torque change within ``SWITCH_WINDOW`` ticks of an entry into
+      (exit from) the neighbourhood; ``neighbourhood_entries`` / ``_exits``
+      count them.
     - ``strategy_intervals``: runs of consecutive ticks with a Type 1 /
       Type 2 strategy active on any slot, or in exit mode, as
       ``[t_first, t_last + 1 ms]``.
@@ -682,6 +712,7 @@ def summarize(run: SimulationRun) -> dict:
         "duration": run.simulated_time,
         "peak_torque_step_paper_joint": float(step[paper_joint - 1]),
         "peak_abs_torque_paper_joint": float(np.max(np.abs(tau[:, paper_joint - 1]))),
+        **_switch_steps(tau, log["in_neighbourhood"] > 0.5),
         "samples": len(t),
         "q0": h.q0.tolist(),
         "tool_offset": list(map(float, h.scenario.tool_offset)),

@@ -188,3 +188,19 @@ def test_cli_runs_a_scenario(capsys, tmp_path):
     printed = capsys.readouterr().out
     assert str(out) in printed and "position error" in printed
     assert sorted(p.name for p in out.iterdir()) == sorted(dut.OUTPUT_FILES)
+
+
+def test_switch_steps_measure_the_torque_change_around_entries_and_exits():
+    from singularity_osc.diagrams.simulation import SWITCH_WINDOW, _switch_steps
+
+    tau = np.zeros((40, 2))
+    tau[10:, 0] = 3.0  # a 3 N m step at the entry (tick 9 -> 10)
+    tau[30:, 1] = -2.0  # a 2 N m step at the exit (tick 29 -> 30)
+    tau[20:, 0] += 50.0  # far from any switch: not counted
+    inside = np.zeros(40, dtype=bool)
+    inside[10:30] = True
+    out = _switch_steps(tau, inside)
+    assert out["neighbourhood_entries"] == 1 and out["neighbourhood_exits"] == 1
+    assert out["peak_torque_step_at_entry"] == [3.0, 0.0]
+    assert out["peak_torque_step_at_exit"] == [0.0, 2.0]
+    assert SWITCH_WINDOW < 10

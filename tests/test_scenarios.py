@@ -59,20 +59,21 @@ def test_the_shipped_scenarios():
 
 def test_panda_type1():
     s = dut.LoadScenario(name="panda_type1")
-    assert (s.robot, s.q0, s.paper_joint, s.duration) == ("panda", "ready", 4, 32.0)
+    assert (s.robot, s.q0, s.paper_joint, s.duration) == ("panda", "ready", 4, 48.0)
     np.testing.assert_array_equal(dut.initial_positions(s), Q_READY)
     segments = dut.trajectory_segments(s)
     assert len(segments) == 16
     offsets = [seg.offset for seg in segments if isinstance(seg, Move)]
     np.testing.assert_array_equal(
-        offsets, [[0.8, 0, 0], [0, 0.8, 0], [0, -0.8, 0], [0, 0, 0.8]]
+        offsets, [[0.8, 0, 0], [0, 0.8, 0], [0, -0.8, 0], [0, 0, 0.6]]
     )
     assert all(
         isinstance(seg, Move) == (i % 4 == 0)
         and isinstance(seg, Return) == (i % 4 == 2)
-        and seg.duration == 2.0
+        and seg.duration == (2.0 if isinstance(seg, Hold) else 4.0)
         for i, seg in enumerate(segments)
     )
+    assert sum(seg.duration for seg in segments) == s.duration
     assert all(seg.rotation_angle == 0 for seg in segments if isinstance(seg, Move))
     params = dut.controller_params(s)
     assert params.classifier.lambda_min == 0.05
@@ -87,10 +88,11 @@ def test_panda_type2():
     hold, sinusoid = dut.trajectory_segments(s)
     assert isinstance(hold, Hold) and hold.duration == 0.5
     assert isinstance(sinusoid, Sinusoid)
-    np.testing.assert_array_equal(sinusoid.amplitude, [0, 0.15, 0])
-    assert (sinusoid.period, sinusoid.cycles) == (4.0, 3)
+    np.testing.assert_array_equal(sinusoid.amplitude, [0, 0.1, 0])
+    assert (sinusoid.period, sinusoid.cycles) == (6.0, 2)
     c = dut.controller_params(s).classifier
-    assert (c.lambda_min, c.degeneracy_gap) == (0.05, 0.05)
+    assert (c.lambda_min, c.degeneracy_gap) == (0.02, 0.05)
+    np.testing.assert_array_equal(dut.nominal_positions(s), Q_AXES137)
 
 
 def test_puma_multi():

@@ -2,20 +2,30 @@
 # The Panda starts with axes 1, 3 and 7 collinear (named pose "axes137"), a
 # Type 2 singularity: holding the initial orientation while moving in +-Y is
 # exactly the lost motion. After 0.5 s at rest the task point follows
-# 0.15 m sin(2 pi t / 4 s) along Y for 3 cycles (the envelope rises and falls
+# 0.1 m sin(2 pi t / 6 s) along Y for 2 cycles (the envelope rises and falls
 # over a quarter period, see core/trajectories.py), orientation held,
 # passing through the singularity and in and out of its neighbourhood.
 # Expected: accurate tracking once the strategy has rotated the singular
 # direction away; joint 5 torque smooth with the strategy, spiky without.
+# Why these numbers (measured with singularity-osc simulate):
+# - lambda_min 0.02: "axes137" also has a second weak direction
+#   (sigma_5 = 0.035, lambda_5 = 0.024); with lambda_min 0.05 it joins the
+#   singular set, shares the zero cluster with the Type 2 direction and the
+#   redundant-kernel rule (core/classification.py) then labels both Type 1.
+# - 0.1 m over 6 s (peak 0.1 m/s): near sigma ~ 0.03 a task speed of
+#   0.24 m/s (0.15 m over 4 s) needs joint speeds of about 8 rad/s.
+# - q_nominal axes137: the null-space posture task holds the start posture
+#   instead of pulling the arm toward "ready", far from it.
 name: panda_type2
 description: Panda, Type 2 - a +-Y sinusoid from the axes-1-3-7 singularity
 robot: panda
 q0: axes137
+q_nominal: axes137
 duration: 12.5
 controller: paper
 paper_joint: 5
 trajectory:
 - {type: hold, duration: 0.5}
-- {type: sinusoid, amplitude: [0.0, 0.15, 0.0], period: 4.0, cycles: 3}
+- {type: sinusoid, amplitude: [0.0, 0.1, 0.0], period: 6.0, cycles: 2}
 controller_params:
-  classifier: {lambda_min: 0.05, degeneracy_gap: 0.05}
+  classifier: {lambda_min: 0.02, degeneracy_gap: 0.05}

@@ -60,6 +60,7 @@ from singularity_osc.core.degenerate import (
 TYPE1 = 1
 TYPE2 = 2
 NUM_TASK_DIRECTIONS = 6
+_TINY = float(np.finfo(float).tiny)  # guards the scale sigma_1 against 0
 
 
 def _check_positive(name: str, value: float) -> None:
@@ -216,7 +217,7 @@ def group_singular_values(
     Returns:
         (indices sorted by decreasing sigma, holds a zero) per cluster.
     """
-    scale = max(float(sigma[0]), np.finfo(float).tiny)
+    scale = max(float(sigma[0]), _TINY)
     indices = sorted((int(i) for i in np.flatnonzero(mask)), key=lambda i: sigma[i])
     clusters: list[list[int]] = []
     for i in indices:
@@ -517,7 +518,7 @@ def classify(
             found += _classify_paired_cluster(
                 H, U[:, cluster], V[:, cluster], params, hints
             )
-    zero = params.zero_tolerance * max(float(sigma[0]), np.finfo(float).tiny)
+    zero = params.zero_tolerance * max(float(sigma[0]), _TINY)
     directions = []
     for f, prev, slot in _assign_slots(found, previous):
         if prev is not None and not f.degenerate and f.kind != prev.kind:

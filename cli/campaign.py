@@ -14,12 +14,17 @@ the optional extra: pip install 'singularity-osc[dask]').
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 from pathlib import Path
 
-from singularity_osc.cli.common import CliError, check_robot_name
+from singularity_osc.cli.common import (
+    CliError,
+    check_robot_name,
+    parse_integer,
+    parse_seconds,
+)
+from singularity_osc.diagrams.simulation import json_ready
 
 DEFAULT_DURATION = 1.5  # [s], as diagrams.campaign.DEFAULT_DURATION
 DEFAULT_DASK_TIMEOUT = 10.0  # [s]
@@ -68,47 +73,17 @@ def add_parser(subparsers) -> None:
     p.set_defaults(run=run)
 
 
-def _integer(text: str, option: str, minimum: int) -> int:
-    try:
-        value = int(text)
-    except (TypeError, ValueError):
-        raise CliError(f"{option} expects an integer, got {text!r}") from None
-    if value < minimum:
-        raise CliError(f"{option} must be >= {minimum}, got {value}")
-    return value
-
-
-def _seconds(text: str, option: str) -> float:
-    try:
-        value = float(text)
-    except (TypeError, ValueError):
-        raise CliError(f"{option} expects seconds, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise CliError(f"{option} must be a positive number of seconds, got {text!r}")
-    return value
-
-
-def _json_ready(x):
-    if isinstance(x, dict):
-        return {k: _json_ready(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_json_ready(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None  # JSON has no NaN or infinity
-    return x
-
-
 def run(args) -> int:
     robot = check_robot_name(args.robot)
-    trials = _integer(args.trials, "--trials", 1)
-    seed = _integer(args.seed, "--seed", 0)
+    trials = parse_integer(args.trials, "--trials", 1)
+    seed = parse_integer(args.seed, "--seed", 0)
     workers = (
-        _integer(args.workers, "--workers", 1)
+        parse_integer(args.workers, "--workers", 1)
         if args.workers is not None
         else os.cpu_count() or 1
     )
-    duration = _seconds(args.duration, "--duration")
-    timeout = _seconds(args.dask_timeout, "--dask-timeout")
+    duration = parse_seconds(args.duration, "--duration")
+    timeout = parse_seconds(args.dask_timeout, "--dask-timeout")
     if args.out is not None and args.out.is_dir():
         raise CliError(f"--out {args.out} is a folder; give a file name")
 
@@ -130,10 +105,10 @@ def run(args) -> int:
         raise CliError(str(e)) from None
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        document = _json_ready({"summary": summary, "trials": results})
+        document = json_ready({"summary": summary, "trials": results})
         args.out.write_text(json.dumps(document, indent=1) + "\n")
     if args.json:
-        print(json.dumps(_json_ready(summary), allow_nan=False))
+        print(json.dumps(json_ready(summary), allow_nan=False))
     else:
         _print_table(summary)
     return 0

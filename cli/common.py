@@ -30,6 +30,40 @@ def parse_numbers(text: str, option: str, count: int | None = None) -> np.ndarra
     return values
 
 
+def _number(text, option: str, what: str) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        raise CliError(f"{option} expects {what}, got {text!r}") from None
+
+
+def parse_positive(text, option: str) -> float:
+    """A positive finite number; a ``CliError`` naming ``option`` otherwise."""
+    value = _number(text, option, "a number")
+    if not (math.isfinite(value) and value > 0):
+        raise CliError(f"{option} must be a positive finite number, got {text!r}")
+    return value
+
+
+def parse_seconds(text, option: str) -> float:
+    """A positive finite duration [s]; a ``CliError`` naming ``option``."""
+    value = _number(text, option, "seconds")
+    if not (math.isfinite(value) and value > 0):
+        raise CliError(f"{option} must be a positive number of seconds, got {text!r}")
+    return value
+
+
+def parse_integer(text, option: str, minimum: int = 1) -> int:
+    """An integer of at least ``minimum``; a ``CliError`` naming ``option``."""
+    try:
+        value = int(text)
+    except (TypeError, ValueError):
+        raise CliError(f"{option} expects an integer, got {text!r}") from None
+    if value < minimum:
+        raise CliError(f"{option} must be at least {minimum}, got {text!r}")
+    return value
+
+
 def check_robot_name(name: str) -> str:
     if name not in robot_names():
         raise CliError(

@@ -27,7 +27,12 @@ import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
-from singularity_osc.cli.common import CliError, check_robot_name
+from singularity_osc.cli.common import (
+    CliError,
+    check_robot_name,
+    parse_integer,
+    parse_seconds,
+)
 from singularity_osc.core.osc import VARIANTS
 from singularity_osc.diagrams.scenarios import LoadScenario, scenario_names
 
@@ -340,30 +345,6 @@ def add_parser(subparsers) -> None:
     p.set_defaults(run=run)
 
 
-def _duration(text: str | None) -> float | None:
-    if text is None:
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        raise CliError(f"--duration expects seconds, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise CliError(f"--duration must be a positive number of seconds, got {text!r}")
-    return value
-
-
-def _workers(text: str | None) -> int:
-    if text is None:
-        return os.cpu_count() or 1
-    try:
-        value = int(text)
-    except ValueError:
-        raise CliError(f"--workers expects an integer, got {text!r}") from None
-    if value < 1:
-        raise CliError(f"--workers must be at least 1, got {text!r}")
-    return value
-
-
 def _scenarios(names: list[str] | None, robots: list[str] | None) -> list[str]:
     """The selected scenario names, checked (shipped order, no duplicates)."""
     known = scenario_names()
@@ -476,8 +457,14 @@ def _commit(staging: Path, out: Path) -> None:
 
 
 def run(args) -> int:
-    duration = _duration(args.duration)
-    workers = _workers(args.workers)
+    duration = (
+        None if args.duration is None else parse_seconds(args.duration, "--duration")
+    )
+    workers = (
+        os.cpu_count() or 1
+        if args.workers is None
+        else parse_integer(args.workers, "--workers")
+    )
     names = _scenarios(args.scenario, args.robot)
     out = args.out if args.out is not None else DEFAULT_OUT
     if out.exists() and not out.is_dir():

@@ -5,17 +5,20 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 
 import numpy as np
 
 from singularity_osc.cli.common import (
-    CliError,
     check_robot_name,
     parse_numbers,
+    parse_positive,
     warn_outside_limits,
 )
-from singularity_osc.core.classification import TYPE1, ClassifierParams, classify
+from singularity_osc.core.classification import (
+    TYPE1,
+    ClassifierParams,
+    classify_quantities,
+)
 from singularity_osc.core.conventions import JACOBIAN_ROWS
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.models import make_robot_plant, robot_names
@@ -65,17 +68,6 @@ def add_parser(subparsers) -> None:
     p.set_defaults(run=run)
 
 
-def parse_positive(text: str, option: str) -> float:
-    """A positive finite number; a ``CliError`` naming ``option`` otherwise."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise CliError(f"{option} expects a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise CliError(f"{option} must be a positive finite number, got {text!r}")
-    return value
-
-
 def classifier_params(args) -> ClassifierParams:
     """The defaults, with ``--lambda-min`` and ``--d-min`` applied."""
     changes = {}
@@ -88,16 +80,7 @@ def classifier_params(args) -> ClassifierParams:
 
 def classification_report(rq, params: ClassifierParams) -> tuple[list, dict]:
     """The ``singular`` and ``params`` entries of the JSON report."""
-    c = classify(
-        J=rq.J,
-        H=rq.H,
-        U=rq.U,
-        sigma=rq.sigma,
-        V=rq.V,
-        Lambda_inv=rq.Lambda_inv,
-        lambda_dir=rq.lambda_dir,
-        params=params,
-    )
+    c = classify_quantities(rq, params)
     singular = [
         {
             "slot": d.slot,

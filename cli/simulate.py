@@ -9,10 +9,9 @@ shown live in a browser.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
-from singularity_osc.cli.common import CliError
+from singularity_osc.cli.common import CliError, parse_seconds
 from singularity_osc.core.osc import VARIANTS
 from singularity_osc.diagrams.scenarios import LoadScenario, scenario_names
 
@@ -65,18 +64,6 @@ def add_parser(subparsers) -> None:
     p.set_defaults(run=run)
 
 
-def _duration(text: str | None) -> float | None:
-    if text is None:
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        raise CliError(f"--duration expects seconds, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise CliError(f"--duration must be a positive number of seconds, got {text!r}")
-    return value
-
-
 def _load(args):
     try:
         if args.scenario_file is not None:
@@ -87,7 +74,9 @@ def _load(args):
 
 
 def run(args) -> int:
-    duration = _duration(args.duration)
+    duration = (
+        None if args.duration is None else parse_seconds(args.duration, "--duration")
+    )
     if args.controller is not None and args.controller not in VARIANTS:
         raise CliError(
             f"unknown controller {args.controller!r}; choose from {', '.join(VARIANTS)}"

@@ -528,6 +528,31 @@ def classify(
     return Classification(sigma, lambda_dir, mask, tuple(directions), params.lambda_min)
 
 
+def classify_quantities(
+    rq, params: ClassifierParams, previous: Sequence[SingularDirection] = ()
+) -> Classification:
+    """``classify`` on a ``core.robot_quantities.RobotQuantities``.
+
+    Outside the neighbourhood it returns before reading ``rq.H``, which
+    ``RobotQuantities`` computes on first use, so a regular tick does not pay
+    for the Hessian.
+    """
+    mask = singular_mask(rq.lambda_dir, rq.U, params, previous)
+    if not mask.any():
+        return Classification(rq.sigma, rq.lambda_dir, mask, (), params.lambda_min)
+    return classify(
+        J=rq.J,
+        H=rq.H,
+        U=rq.U,
+        sigma=rq.sigma,
+        V=rq.V,
+        Lambda_inv=rq.Lambda_inv,
+        lambda_dir=rq.lambda_dir,
+        params=params,
+        previous=previous,
+    )
+
+
 @dataclasses.dataclass(eq=False)
 class TaskSplit:
     """The non-singular / singular split of the task (eqs. 5-6).

@@ -799,11 +799,12 @@ def write_plots(path: Path, run: SimulationRun, compare: SimulationRun | None) -
 # --- the run that writes the files -----------------------------------------------
 
 
-def _json_ready(x):
+def json_ready(x):
+    """``x`` with NaN and infinities replaced by None (JSON has neither)."""
     if isinstance(x, dict):
-        return {k: _json_ready(v) for k, v in x.items()}
+        return {k: json_ready(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
-        return [_json_ready(v) for v in x]
+        return [json_ready(v) for v in x]
     if isinstance(x, float) and not math.isfinite(x):
         return None  # JSON has no NaN or infinity
     return x
@@ -896,7 +897,7 @@ def run_simulation(
             np.savez_compressed(staging / f"log_{compare_with}.npz", **compare.log)
         np.savez_compressed(staging / "log.npz", **run.log)
         (staging / "summary.json").write_text(
-            json.dumps(_json_ready(summary), indent=2) + "\n"
+            json.dumps(json_ready(summary), indent=2) + "\n"
         )
         write_plots(staging / "plots.png", run, compare)
         (staging / "replay.html").write_text(meshcat.StaticHtml())

@@ -11,7 +11,7 @@ from singularity_osc.core.classification import (
     Classification,
     ClassifierParams,
     SingularDirection,
-    classify,
+    classify_quantities,
     task_split,
 )
 from singularity_osc.core.robot_quantities import RobotQuantities
@@ -278,17 +278,7 @@ class SingularityClassifier(LeafSystem):
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         rq = self._input(context)
         previous = self._unpacked(context)
-        result = classify(
-            J=rq.J,
-            H=rq.H,
-            U=rq.U,
-            sigma=rq.sigma,
-            V=rq.V,
-            Lambda_inv=rq.Lambda_inv,
-            lambda_dir=rq.lambda_dir,
-            params=self._params,
-            previous=previous.directions,
-        )
+        result = classify_quantities(rq, self._params, previous.directions)
         discrete_state.set_value(self._state, self._layout.pack(result))
 
     @timed

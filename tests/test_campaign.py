@@ -303,7 +303,7 @@ def test_table_and_out_file(monkeypatch, capsys, tmp_path):
     ("argv", "message"),
     [
         (["--robot", "ur5", "--trials", "2"], "unknown robot 'ur5'"),
-        (["--robot", "panda", "--trials", "0"], "--trials must be >= 1"),
+        (["--robot", "panda", "--trials", "0"], "--trials must be at least 1"),
         (["--robot", "panda", "--trials", "two"], "--trials expects an integer"),
         (["--robot", "panda", "--trials", "2", "--workers", "0"], "--workers"),
         (["--robot", "panda", "--trials", "2", "--seed", "-1"], "--seed"),

@@ -712,3 +712,18 @@ def test_type_hysteresis_keeps_a_drifting_wrist_direction_s_type():
     # Without the band the literal verdict is taken.
     no_band = dataclasses.replace(params, type_hysteresis=0.0)
     assert single(run(in_band, no_band, previous=(as_type2,))).kind == TYPE1
+
+
+def test_classify_quantities_matches_classify_and_skips_the_hessian_when_regular():
+    from singularity_osc.core.classification import classify_quantities
+
+    regular = quantities("panda", Q_READY)
+    c = classify_quantities(regular, PARAMS)
+    assert not c.directions and not c.singular_mask.any()
+    assert "H" not in vars(regular)  # the lazy Hessian was never computed
+    singular = quantities("puma560", PUMA_POSES["elbow_wrist_double"])
+    a, b = classify_quantities(singular, PARAMS), run(singular)
+    assert kinds(a) == kinds(b)
+    for d, e in zip(a.directions, b.directions, strict=True):
+        np.testing.assert_allclose(d.v, e.v, atol=1e-12)
+        assert d.d_s == pytest.approx(e.d_s, abs=1e-12)

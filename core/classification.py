@@ -56,16 +56,12 @@ from singularity_osc.core.degenerate import (
     search,
     unpaired_displacement,
 )
+from singularity_osc.core.validation import require_positive
 
 TYPE1 = 1
 TYPE2 = 2
 NUM_TASK_DIRECTIONS = 6
 _TINY = float(np.finfo(float).tiny)  # guards the scale sigma_1 against 0
-
-
-def _check_positive(name: str, value: float) -> None:
-    if not (np.isfinite(value) and value > 0):
-        raise ValueError(f"ClassifierParams.{name} must be positive, got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,7 +106,7 @@ class ClassifierParams:
 
     def __post_init__(self):
         for name in ("lambda_min", "d_min", "degeneracy_gap", "zero_tolerance"):
-            _check_positive(name, getattr(self, name))
+            require_positive("ClassifierParams", name, getattr(self, name))
         if not (np.isfinite(self.hysteresis) and self.hysteresis >= 0):
             raise ValueError(
                 f"ClassifierParams.hysteresis must be >= 0, got {self.hysteresis!r}"

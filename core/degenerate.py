@@ -33,6 +33,8 @@ import math
 import numpy as np
 from scipy.optimize import minimize
 
+from singularity_osc.core.validation import require_positive_fields
+
 
 @dataclasses.dataclass(frozen=True)
 class SearchOptions:
@@ -51,14 +53,9 @@ class SearchOptions:
     max_iterations: int = 200
 
     def __post_init__(self):
-        for name in ("rhobeg", "warm_rhobeg", "tolerance"):
-            value = getattr(self, name)
-            if not (
-                isinstance(value, int | float) and math.isfinite(value) and value > 0
-            ):
-                raise ValueError(
-                    f"ClassifierParams.search.{name} must be positive, got {value!r}"
-                )
+        require_positive_fields(
+            self, ("rhobeg", "warm_rhobeg", "tolerance"), "ClassifierParams.search"
+        )
         m = self.max_iterations
         if not (isinstance(m, int | float) and math.isfinite(m) and m >= 1):
             raise ValueError(

@@ -10,7 +10,6 @@ directions is ``xdd = F*`` (unit-mass command).
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -18,6 +17,7 @@ import numpy as np
 from singularity_osc.core.classification import TaskSplit
 from singularity_osc.core.robot_quantities import RobotQuantities
 from singularity_osc.core.strategies import SjsTask
+from singularity_osc.core.validation import require_positive_fields
 
 VARIANTS = ("paper", "plain", "damped")
 
@@ -40,12 +40,7 @@ class OscParams:
     damped_lambda_min: float = 0.01
 
     def __post_init__(self):
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(
-                    f"OscParams.{f.name} must be a positive number, got {value!r}"
-                )
+        require_positive_fields(self)
 
 
 def _inv(M: np.ndarray) -> np.ndarray:

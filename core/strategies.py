@@ -22,13 +22,9 @@ import numpy as np
 
 from singularity_osc.core.blending import blend
 from singularity_osc.core.classification import SingularDirection, contract_task
+from singularity_osc.core.validation import require_positive
 
 _TINY = 1e-12
-
-
-def _positive(owner: str, name: str, value: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{owner}.{name} must be a positive number, got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,7 +68,7 @@ class Type1Params:
             "kv",
             "virtual_step",
         ):
-            _positive("Type1Params", name, getattr(self, name))
+            require_positive("Type1Params", name, getattr(self, name))
         if self.crossing_side not in (1, -1):
             raise ValueError(
                 "Type1Params.crossing_side must be +1 or -1, got "
@@ -96,7 +92,7 @@ class Type2Params:
 
     def __post_init__(self):
         for name in ("v_max", "beta", "kv"):
-            _positive("Type2Params", name, getattr(self, name))
+            require_positive("Type2Params", name, getattr(self, name))
 
 
 @dataclasses.dataclass(eq=False)

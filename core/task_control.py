@@ -15,30 +15,16 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import numbers
 from collections.abc import Callable
 
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.math import RigidTransform
 
+from singularity_osc.core.validation import require_positive_fields
+
 _TRANSLATION = slice(0, 3)
 _ROTATION = slice(3, 6)
-
-
-def _require_positive_fields(obj) -> None:
-    for field in dataclasses.fields(obj):
-        value = getattr(obj, field.name)
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, numbers.Real)
-            or not math.isfinite(value)
-            or value <= 0.0
-        ):
-            raise ValueError(
-                f"{type(obj).__name__}.{field.name} must be a positive finite "
-                f"number, got {value!r}"
-            )
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -95,7 +81,7 @@ class TaskGains:
     kv_rotation: float = 20.0
 
     def __post_init__(self):
-        _require_positive_fields(self)
+        require_positive_fields(self)
 
     # Cached (the law runs every tick) and read-only (the gains are frozen).
     @functools.cached_property
@@ -268,7 +254,7 @@ class ExitTransitionParams:
     control_period: float = 1e-3
 
     def __post_init__(self):
-        _require_positive_fields(self)
+        require_positive_fields(self)
 
 
 # The exit transition's discrete state; mode is MODE_NORMAL or MODE_EXIT.

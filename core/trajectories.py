@@ -48,21 +48,10 @@ import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 
+from singularity_osc.core.validation import require_positive
+
 _ZERO3 = (0.0, 0.0, 0.0)
 _Z_AXIS = (0.0, 0.0, 1.0)  # any unit axis, for rotations by 0 rad
-
-
-def _positive(owner: str, name: str, value) -> float:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, numbers.Real)
-        or not math.isfinite(value)
-        or value <= 0.0
-    ):
-        raise ValueError(
-            f"{owner}.{name} must be a positive finite number, got {value!r}"
-        )
-    return float(value)
 
 
 def _vector3(owner: str, name: str, value) -> np.ndarray:
@@ -96,7 +85,7 @@ class Move:
     rotation_angle: float = 0.0
 
     def __post_init__(self):
-        _positive("Move", "duration", self.duration)
+        require_positive("Move", "duration", self.duration)
         object.__setattr__(self, "offset", _vector3("Move", "offset", self.offset))
         angle = self.rotation_angle
         if (
@@ -132,7 +121,7 @@ class Hold:
     duration: float
 
     def __post_init__(self):
-        _positive("Hold", "duration", self.duration)
+        require_positive("Hold", "duration", self.duration)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -158,7 +147,7 @@ class Sinusoid:
         object.__setattr__(
             self, "amplitude", _vector3("Sinusoid", "amplitude", self.amplitude)
         )
-        _positive("Sinusoid", "period", self.period)
+        require_positive("Sinusoid", "period", self.period)
         c = self.cycles
         if isinstance(c, bool) or not isinstance(c, numbers.Integral) or c < 1:
             raise ValueError(f"Sinusoid.cycles must be a positive integer, got {c!r}")
@@ -187,7 +176,7 @@ class Return:
     duration: float
 
     def __post_init__(self):
-        _positive("Return", "duration", self.duration)
+        require_positive("Return", "duration", self.duration)
 
 
 Segment = Move | Hold | Sinusoid | Return

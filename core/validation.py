@@ -1,0 +1,34 @@
+"""Parameter checks shared by the parameter dataclasses of ``core``."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+
+
+def require_positive(owner: str, name: str, value) -> float:
+    """``value`` as a float when it is a real number (not a bool), finite and
+    strictly positive.
+
+    Raises:
+        ValueError: naming ``owner.name`` and the value.
+    """
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, numbers.Real)
+        or not math.isfinite(value)
+        or value <= 0.0
+    ):
+        raise ValueError(
+            f"{owner}.{name} must be a positive finite number, got {value!r}"
+        )
+    return float(value)
+
+
+def require_positive_fields(obj, names=None, owner: str | None = None) -> None:
+    """``require_positive`` on the dataclass fields ``names`` of ``obj``
+    (default: all of them)."""
+    owner = owner or type(obj).__name__
+    for name in names or [f.name for f in dataclasses.fields(obj)]:
+        require_positive(owner, name, getattr(obj, name))

@@ -101,7 +101,7 @@ def test_puma_multi():
         "puma560",
         "elbow_wrist_double",
         3,
-        6.0,
+        8.0,
     )
     np.testing.assert_array_equal(
         dut.initial_positions(s), PUMA_POSES["elbow_wrist_double"]
@@ -112,11 +112,11 @@ def test_puma_multi():
     np.testing.assert_allclose(
         move.rotation_axis, np.array([0.296, -0.955, 0]) / np.hypot(0.296, 0.955)
     )
-    assert (move.rotation_angle, move.duration, hold.duration) == (0.4, 2.0, 4.0)
+    assert (move.rotation_angle, move.duration, hold.duration) == (0.4, 2.0, 6.0)
     params = dut.controller_params(s)
     assert params.classifier.degeneracy_gap == 0.05
-    assert params.classifier.lambda_min == ClassifierParams().lambda_min
-    assert (params.type1.beta_lambda, params.type1.v_max) == (10.0, 1.0)
+    assert params.classifier.lambda_min == 0.05
+    assert (params.type1.beta_lambda, params.type1.v_max) == (30.0, 1.0)
     assert params.type1.kv == ControllerParams().type1.kv
 
 

@@ -17,7 +17,7 @@ description: PUMA 560, Type 1 + Type 2 - a goal pose from the elbow-and-wrist do
 robot: puma560
 q0: elbow_wrist_double
 tool_offset: [0.0, 0.0, -0.05625]
-duration: 6.0
+duration: 8.0
 controller: paper
 paper_joint: 3
 trajectory:
@@ -26,9 +26,16 @@ trajectory:
   rotation_axis: [0.296, -0.955, 0.0]
   rotation_angle: 0.4
   duration: 2.0
-- {type: hold, duration: 4.0}
+- {type: hold, duration: 6.0}
 controller_params:
-  classifier: {degeneracy_gap: 0.05}
-  # A steeper Type 1 blend (eq. 17, beta(1)) and a faster joint speed along
-  # grad sigma, so that the elbow leaves the exact singularity promptly.
-  type1: {beta_lambda: 10.0, v_max: 1.0}
+  # lambda_min 0.05 (default 0.01): with 0.01 the elbow direction leaves and
+  # re-enters the singular set while the wrist's stays in it, and each
+  # re-entry switches its control from the full-task law, whose inertia there
+  # is up to 1/lambda_min = 100, to the strategy: a 148 N m step on joint 2
+  # (measured). Degenerate singular values are grouped within 5 % of sigma_1.
+  classifier: {lambda_min: 0.05, degeneracy_gap: 0.05}
+  # A steeper Type 1 blend near the singularity (eq. 17, beta(1) = 30: the
+  # approach slows only very close to it) and a faster joint speed along
+  # grad sigma: the orientation error converges only as the elbow reaches
+  # the lock, where the lost direction becomes a pure translation.
+  type1: {beta_lambda: 30.0, v_max: 1.0}

@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $@
 
 run: $(STAMP)
-	$(BIN)/singularity-osc demo --out out/demo
+	$(BIN)/singularity-osc simulate --meshcat --compare-with plain
 
 test: $(STAMP) lint
 	$(BIN)/pytest

@@ -56,7 +56,6 @@ import itertools
 import math
 import multiprocessing
 import os
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -80,6 +79,7 @@ from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.core.task_control import pose_error
 from singularity_osc.core.trajectories import Hold, Move, TaskTrajectory
 from singularity_osc.diagrams.controller import MakeController
+from singularity_osc.diagrams.progress import ProgressBar
 from singularity_osc.diagrams.simulation import (
     JOINT_LIMIT_BAND,
     JOINT_LIMIT_TOLERANCE,
@@ -940,28 +940,6 @@ def aggregate(robot: str, trials: Sequence[dict], **extra) -> dict:
 # --- runners -----------------------------------------------------------------------
 
 
-class ProgressBar:
-    """``label [####....] done/total runs`` on stderr (or nothing)."""
-
-    def __init__(self, label: str, total: int, enabled: bool, width: int = 40):
-        self._label, self._total, self._enabled = label, total, enabled
-        self._width = width
-        self.update(0)
-
-    def update(self, done: int) -> None:
-        if not self._enabled:
-            return
-        filled = round(self._width * done / self._total) if self._total else 0
-        bar = "#" * filled + "." * (self._width - filled)
-        sys.stderr.write(f"\r{self._label} [{bar}] {done}/{self._total} runs")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self._enabled:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
-
-
 def _check_campaign(robot: str, trials: int, seed: int, duration: float) -> None:
     get_robot_spec(robot)
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
@@ -1001,7 +979,7 @@ def run_local(
     # OpenBLAS threads, the controller's 7 x 7 Cholesky takes ~6 ms instead
     # of ~10 us on a loaded machine). This process's numpy is already loaded.
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    bar = ProgressBar(f"campaign {robot}", trials, progress)
+    bar = ProgressBar(f"campaign {robot}", trials, progress, unit="runs")
     results = []
     try:
         if workers == 1:
@@ -1103,7 +1081,7 @@ def run_dask(
                 f"the Dask scheduler at {address!r} has no worker "
                 f"(waited {timeout:g} s)"
             ) from None
-        bar = ProgressBar(f"campaign {robot} (dask)", trials, progress)
+        bar = ProgressBar(f"campaign {robot} (dask)", trials, progress, unit="runs")
         futures = client.map(
             run_trial,
             [robot] * trials,

@@ -29,7 +29,6 @@ import math
 import os
 import platform
 import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -65,6 +64,7 @@ from singularity_osc.diagrams.controller import (
     ControllerParams,
     MakeController,
 )
+from singularity_osc.diagrams.progress import ProgressBar
 from singularity_osc.diagrams.scenarios import (
     MakeTaskTrajectory,
     Scenario,
@@ -80,7 +80,6 @@ from singularity_osc.systems.task_trajectory import TaskTrajectorySource
 TIME_STEP = 1e-3  # [s] plant step and control period (the paper's 1 kHz)
 LOG_PERIOD = TIME_STEP  # [s] one logged row per control tick
 PROGRESS_STEP = 0.1  # [s] simulated time between progress bar updates
-_BAR = 40  # progress bar width [characters]
 # [rad] beyond a position limit that counts as a violation: the discrete
 # plant's limit constraint lets a joint resting on its limit exceed it by
 # ~1e-8 rad. Within JOINT_LIMIT_BAND of a limit a joint counts as "at" it.
@@ -380,26 +379,6 @@ def MakeSimulation(
 # --- running -------------------------------------------------------------------
 
 
-class _ProgressBar:
-    def __init__(self, label: str, total: float, enabled: bool):
-        self._label = label
-        self._total = total
-        self._enabled = enabled
-
-    def update(self, t: float) -> None:
-        if not self._enabled:
-            return
-        filled = round(_BAR * t / self._total) if self._total > 0 else _BAR
-        bar = "#" * filled + "." * (_BAR - filled)
-        sys.stderr.write(f"\r{self._label} [{bar}] {t:6.1f}/{self._total:.1f} s")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self._enabled:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
-
-
 def start_recording_meshcat() -> Meshcat:
     """A Meshcat used only to record a replay: started without Drake's
     "listening for connections" INFO line (nobody is meant to connect)."""
@@ -453,7 +432,9 @@ def simulate(
     h.plant.SetVelocities(plant_context, h.robot.model_instance, np.zeros(len(h.q0)))
     if h.visualizer is not None:
         h.visualizer.StartRecording(set_transforms_while_recording=live)
-    bar = _ProgressBar(f"{scenario.name} ({h.variant})", duration, progress)
+    bar = ProgressBar(
+        f"{scenario.name} ({h.variant})", duration, progress, unit="s", fmt="{:.1f}"
+    )
     wall = 0.0
     try:
         t0 = time.perf_counter()

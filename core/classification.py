@@ -16,12 +16,14 @@ Decisions (each tested in ``tests/test_classification.py``):
   with a band around ``d_min`` (``type_hysteresis``) inside which a direction
   keeps last tick's type.
 - Degenerate singular values (relative gap below ``degeneracy_gap``, measured
-  against ``sigma_1``) are classified by the search of ``core.degenerate``
-  (paired form): Type 2 first, then Type 1.
-- A cluster that holds a zero singular value (below ``zero_tolerance *
-  sigma_1``) is classified with the unpaired form (``u_s`` from a virtual
-  displacement), its near-zero neighbours included.
-  For a redundant arm (n > 6) its joint basis also holds the n - 6 null-space
+  against ``sigma_1``) are classified as a cluster by the search of
+  ``core.degenerate``: Type 2 first, then Type 1, with ``u_s`` taken from the
+  task displacement of a virtual displacement along ``v_s`` (the paper does
+  so at zero singular value; for equal non-zero ones the paired form of
+  eq. 8 is an odd cubic with a zero on every great circle, see
+  ``core.degenerate``). A zero singular value (below ``zero_tolerance *
+  sigma_1``) makes its cluster a zero cluster. For a redundant arm
+  (n > 6) a zero cluster's joint basis also holds the n - 6 null-space
   columns of V: at an exact singularity ``ker J`` is larger than the number of
   lost task directions and the SVD's ``v_s`` is an arbitrary vector of it. The
   lost directions then take, one by one, the joint direction that maximises
@@ -51,10 +53,9 @@ import numpy as np
 from singularity_osc.core.degenerate import (
     SearchOptions,
     complement,
+    displacement,
     displacement_forms,
-    paired_displacement,
     search,
-    unpaired_displacement,
 )
 from singularity_osc.core.validation import require_positive
 
@@ -205,10 +206,10 @@ def group_singular_values(
 
     Consecutive singular values (sorted) closer than ``degeneracy_gap *
     sigma_1`` share a cluster. A cluster that holds a zero singular value
-    (below ``zero_tolerance * sigma_1``) is classified as a whole with the
-    unpaired form: J's first-order pairing of its u and v is no pairing at
-    all there (near the PUMA's double zero, LAPACK pairs the elbow's lost
-    translation with the wrist's null rotation).
+    (below ``zero_tolerance * sigma_1``) is a zero cluster: J's first-order
+    pairing of its u and v is no pairing at all there (near the PUMA's double
+    zero, LAPACK pairs the elbow's lost translation with the wrist's null
+    rotation), and a redundant arm's kernel columns join its joint basis.
 
     Returns:
         (indices sorted by decreasing sigma, holds a zero) per cluster.
@@ -235,7 +236,7 @@ class _Found:
     u: np.ndarray
     v: np.ndarray
     degenerate: bool
-    unpaired: bool  # from a zero cluster: u from the virtual displacement
+    unpaired: bool  # from a cluster search: u from the virtual displacement
 
 
 def contract_task(u: np.ndarray, H: np.ndarray) -> np.ndarray:
@@ -275,36 +276,6 @@ def _warm(
     return None if best is None else best[1]
 
 
-def _classify_paired_cluster(
-    H: np.ndarray,
-    U_d: np.ndarray,
-    V_d: np.ndarray,
-    params: ClassifierParams,
-    hints: dict[int, list[np.ndarray]],
-) -> list[_Found]:
-    """Equal non-zero singular values (eq. 8): Type 2 first, then Type 1."""
-    found = []
-    maximise = False
-    while V_d.shape[1] > 0:
-        A = displacement_forms(H, U_d, V_d)
-        kind = TYPE1 if maximise else TYPE2
-        x = search(
-            A,
-            paired=True,
-            maximise=maximise,
-            options=params.search,
-            warm_start=_warm(V_d, hints.get(kind, ()), params),
-        )
-        d = paired_displacement(A, x)
-        if not maximise and abs(d) > params.d_min:
-            maximise = True  # no Type 2 left: search the Type 1 directions
-            continue
-        found.append(_Found(_kind(d, params), U_d @ x, V_d @ x, True, False))
-        Q = complement(x)
-        U_d, V_d = U_d @ Q, V_d @ Q
-    return found
-
-
 def _orthonormal_in(basis: np.ndarray, candidates: Sequence[np.ndarray], count: int):
     """``count`` orthonormal vectors of span(basis), each as close as possible
     (in order) to the candidates, completed by the basis itself."""
@@ -322,17 +293,18 @@ def _orthonormal_in(basis: np.ndarray, candidates: Sequence[np.ndarray], count: 
     return chosen
 
 
-def _classify_zero_cluster(
+def _classify_cluster(
     H: np.ndarray,
     U_0: np.ndarray,
     V_0: np.ndarray,
     params: ClassifierParams,
     hints: dict[int, list[np.ndarray]],
 ) -> list[_Found]:
-    """Zero singular values: u from the virtual displacement along v.
+    """A degenerate cluster: u from the virtual displacement along v.
 
-    U_0 (6 x m) spans the lost task directions, V_0 (n x p, p >= m) the
-    kernel of J.
+    U_0 (6 x m) spans the cluster's lost task directions, V_0 (n x p,
+    p >= m) its joint directions (with the kernel columns of a redundant arm
+    for a zero cluster).
     """
     m, p = U_0.shape[1], V_0.shape[1]
     if m == p == 1:  # one zero singular value: nothing to search
@@ -346,12 +318,11 @@ def _classify_zero_cluster(
             A = displacement_forms(H, U_0, V_0)
             x = search(
                 A,
-                paired=False,
                 maximise=False,
                 options=params.search,
                 warm_start=_warm(V_0, hints.get(TYPE2, ()), params),
             )
-            if np.linalg.norm(unpaired_displacement(A, x)) > params.d_min:
+            if np.linalg.norm(displacement(A, x)) > params.d_min:
                 break
             type2_v.append(V_0 @ x)
             V_0 = V_0 @ complement(x)
@@ -363,12 +334,11 @@ def _classify_zero_cluster(
         A = displacement_forms(H, U_left, V_0)
         x = search(
             A,
-            paired=False,
             maximise=True,
             options=params.search,
             warm_start=_warm(V_0, hints.get(TYPE1, ()), params),
         )
-        D = unpaired_displacement(A, x)
+        D = displacement(A, x)
         norm = np.linalg.norm(D)
         if norm <= params.d_min:
             break  # the rest are Type 2
@@ -502,7 +472,7 @@ def classify(
     found: list[_Found] = []
     for cluster, has_zero in group_singular_values(sigma, mask, params):
         if has_zero:
-            found += _classify_zero_cluster(
+            found += _classify_cluster(
                 H, U[:, cluster], V[:, cluster + null], params, hints
             )
         elif len(cluster) == 1:
@@ -511,9 +481,10 @@ def classify(
             d = float(v @ contract_task(u, H) @ v)
             found.append(_Found(_kind(d, params), u, v, False, False))
         else:
-            found += _classify_paired_cluster(
-                H, U[:, cluster], V[:, cluster], params, hints
-            )
+            # Equal non-zero singular values: the same search, without the
+            # kernel columns (core.degenerate explains why not the paired
+            # form of eq. 8).
+            found += _classify_cluster(H, U[:, cluster], V[:, cluster], params, hints)
     zero = params.zero_tolerance * max(float(sigma[0]), _TINY)
     directions = []
     for f, prev, slot in _assign_slots(found, previous):

@@ -7,22 +7,23 @@ coefficient vectors ``x`` of the Type 2 directions first (minimising the
 squared second-order displacement, eq. 8), then of the Type 1 directions
 (maximising it), deflating the basis after each.
 
-Two forms of the displacement are used:
+The displacement searched is that of a small virtual displacement along
+``v(x) = V_d x``, inside the lost task directions ``U_d``:
+``D(x) = U_d^T (v(x)^T H v(x)) = [x^T A_j x]_j`` with
+``A_j = V_d^T (sum_i (U_d)_ij H_i) V_d`` (eq. 10), its direction
+``u(x) = U_d D / |D|`` and its size ``d(x) = |D(x)|``; ``d^2`` is the upper
+bound (9)-(10), attained. The paper takes u this way at zero singular value;
+we take it so for every degenerate cluster, because the literal paired form
+``u(x) = U_d x`` makes ``d(x) = sum_j x_j x^T A_j x`` an odd cubic on the
+sphere, which has a zero on every great circle: its minimisation then finds
+a "Type 2" direction in any cluster of two or more, or not, depending on
+where the optimiser starts (measured: 191 of 74,520 SVD sign flips changed
+a verdict in a PUMA campaign). ``d(x)`` is even, non-negative and invariant
+under rotations of the basis, so the verdict no longer depends on it.
 
-- *paired* (equal non-zero singular values): ``J V_d = sigma U_d``, so the
-  task and joint directions share ``x``: ``u(x) = U_d x``, ``v(x) = V_d x``
-  and ``d(x) = u(x)^T (v(x)^T H v(x)) = sum_j x_j x^T A_j x`` (eq. 10 with
-  ``A_j = V_d^T (sum_i (U_d)_ij H_i) V_d``);
-- *unpaired* (zero singular values): J pairs nothing, and ``u`` is the
-  direction of the task displacement that a small virtual displacement along
-  ``v(x)`` produces inside the lost directions ``U_d``:
-  ``D(x) = U_d^T (v(x)^T H v(x)) = [x^T A_j x]_j``, ``u(x) = U_d D / |D|`` and
-  ``d(x) = |D(x)|``. Its square is the upper bound (9)-(10), attained.
-
-Both start from the eigenvector of ``sum_j A_j^2`` (eq. 11) with the smallest
-eigenvalue (Type 2 search) or the largest (Type 1 search), or from a warm
-start, and are solved with COBYLA on the unit sphere (the objective is
-evaluated at ``x / |x|``).
+The search starts from the eigenvector of ``sum_j A_j^2`` (eq. 11) with the
+smallest eigenvalue (Type 2) or the largest (Type 1), or from a warm start,
+and is solved with COBYLA on the unit sphere.
 """
 
 from __future__ import annotations
@@ -75,12 +76,7 @@ def displacement_forms(H: np.ndarray, U_d: np.ndarray, V_d: np.ndarray) -> np.nd
     return 0.5 * (A + A.transpose(0, 2, 1))
 
 
-def paired_displacement(A: np.ndarray, x: np.ndarray) -> float:
-    """``d(x) = sum_j x_j x^T A_j x`` (eq. 7 in the paired basis)."""
-    return float(((A @ x) @ x) @ x)
-
-
-def unpaired_displacement(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+def displacement(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``D(x) = [x^T A_j x]_j``: the displacement inside the lost directions."""
     return (A @ x) @ x
 
@@ -126,7 +122,7 @@ def cobyla(objective, x0: np.ndarray, rhobeg: float, tol: float, maxfun: int):
     return x
 
 
-def _circle_objective(A, x0, q, paired: bool, sign: float):
+def _circle_objective(A, x0, q, sign: float):
     """The objective for a two-dimensional basis in plain floats: the chart is
     one angle-like unknown, and numpy's per-call overhead would dominate."""
     a0, a1 = float(x0[0]), float(x0[1])
@@ -141,9 +137,6 @@ def _circle_objective(A, x0, q, paired: bool, sign: float):
             (f0 * x0_ * x0_ + f1 * x0_ * x1_ + f2 * x1_ * x1_) / r2
             for f0, f1, f2 in forms
         ]
-        if paired:  # d = sum_j x_j D_j
-            d = (x0_ * D[0] + x1_ * D[1]) / math.sqrt(r2)
-            return sign * d * d
         return sign * sum(Dj * Dj for Dj in D)
 
     return objective
@@ -152,7 +145,6 @@ def _circle_objective(A, x0, q, paired: bool, sign: float):
 def search(
     A: np.ndarray,
     *,
-    paired: bool,
     maximise: bool,
     options: SearchOptions,
     warm_start: np.ndarray | None = None,
@@ -164,9 +156,7 @@ def search(
     complement of ``x0`` (p - 1 unknowns, no redundant radial direction).
 
     Args:
-        A: the forms of ``displacement_forms`` (m x p x p); for ``paired``,
-            m = p.
-        paired: which displacement (module docstring).
+        A: the forms of ``displacement_forms`` (m x p x p).
         maximise: Type 1 search instead of Type 2.
         options: COBYLA settings.
         warm_start: a start in this basis (e.g. last tick's solution); the
@@ -187,14 +177,7 @@ def search(
         return x / np.sqrt(x @ x)
 
     if p == 2:
-        objective = _circle_objective(A, x0, Q[:, 0], paired, sign)
-    elif paired:
-
-        def objective(y):
-            x = on_sphere(y)
-            d = ((A @ x) @ x) @ x
-            return sign * d * d
-
+        objective = _circle_objective(A, x0, Q[:, 0], sign)
     else:
 
         def objective(y):

@@ -545,20 +545,22 @@ def test_near_the_double_zero_the_search_unmixes_the_svd():
     # Elbow and wrist both near: two close non-zero singular values (gap 1e-3,
     # below degeneracy_gap * sigma_1). The SVD's vectors are unique but mixed:
     # the wrist column carries a q3 part, and the literal eq. (7) on the
-    # columns calls both Type 1. The paired search finds the wrist
-    # counter-rotation (Type 2) and the elbow direction (Type 1).
+    # columns calls both Type 1. The cluster search finds the wrist
+    # counter-rotation (Type 2; off the exact lock its second-order
+    # displacement is small, not zero: |d_s| ~ 3e-6, three orders below
+    # d_min) and the elbow direction (Type 1).
     q3 = PUMA_POSES["elbow_lock"][2]
     rq = quantities("puma560", puma("elbow_wrist_double", q3=q3 + 0.02, q5=0.01))
     assert 0 < rq.sigma[4] - rq.sigma[5] < 0.1 * PARAMS.degeneracy_gap * rq.sigma[0]
     literal = run(rq, dataclasses.replace(PARAMS, degeneracy_gap=1e-9))
     assert [d.kind for d in literal.directions] == [TYPE1, TYPE1]
     assert all(abs(d.v @ WRIST_V) < 0.99 for d in literal.directions)
-    paired = run(rq)
-    assert all(d.degenerate for d in paired.directions)
-    by_kind = {d.kind: d for d in paired.directions}
+    searched = run(rq)
+    assert all(d.degenerate for d in searched.directions)
+    by_kind = {d.kind: d for d in searched.directions}
     assert sorted(by_kind) == [TYPE1, TYPE2]
     assert abs(by_kind[TYPE2].v @ WRIST_V) > 0.9999
-    assert abs(by_kind[TYPE2].d_s) < 1e-6
+    assert abs(by_kind[TYPE2].d_s) < 1e-3 * PARAMS.d_min
 
 
 @pytest.mark.parametrize(
@@ -727,3 +729,30 @@ def test_classify_quantities_matches_classify_and_skips_the_hessian_when_regular
     for d, e in zip(a.directions, b.directions, strict=True):
         np.testing.assert_allclose(d.v, e.v, atol=1e-12)
         assert d.d_s == pytest.approx(e.d_s, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_a_non_zero_degenerate_cluster_is_classified_independently_of_its_basis(seed):
+    """Two close non-zero singular values (0.048, 0.031) classified as one
+    cluster: the same verdicts for every rotation of the cluster's basis.
+    With the literal paired form of eq. (8), d(x) = sum_j x_j x^T A_j x is an
+    odd cubic with a zero on every great circle, and whether the Type 2
+    search found it depended on the basis: this posture is from a PUMA
+    campaign (seed 0, trial 230, tick 833) where SVD sign flips changed the
+    verdict between "1, 1" and "1, 2"."""
+    q = [-1.564443, 1.554153, -1.341219, -0.484171, -1.301829, -1.333983]
+    rq = quantities("puma560", q)
+    base = run(rq)
+    cluster = [i for i in range(6) if base.singular_mask[i]]
+    assert len(cluster) == 2 and rq.sigma[cluster[-1]] > 0.01
+    assert all(d.degenerate for d in base.directions)
+    rng = np.random.default_rng(seed)
+    R = random_orthogonal(2, rng)
+    U, V = rq.U.copy(), rq.V.copy()
+    # The spans do not change, so neither may the verdict.
+    U[:, cluster] = U[:, cluster] @ R
+    V[:, cluster] = V[:, cluster] @ R
+    rotated = run(rq, U=U, V=V)
+    assert sorted(d.kind for d in rotated.directions) == sorted(
+        d.kind for d in base.directions
+    )

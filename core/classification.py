@@ -321,6 +321,7 @@ def _classify_cluster(
                 maximise=False,
                 options=params.search,
                 warm_start=_warm(V_0, hints.get(TYPE2, ()), params),
+                keep_warm=params.d_min,
             )
             if np.linalg.norm(displacement(A, x)) > params.d_min:
                 break
@@ -337,6 +338,7 @@ def _classify_cluster(
             maximise=True,
             options=params.search,
             warm_start=_warm(V_0, hints.get(TYPE1, ()), params),
+            keep_warm=params.d_min,
         )
         D = displacement(A, x)
         norm = np.linalg.norm(D)

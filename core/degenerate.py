@@ -21,9 +21,19 @@ where the optimiser starts (measured: 191 of 74,520 SVD sign flips changed
 a verdict in a PUMA campaign). ``d(x)`` is even, non-negative and invariant
 under rotations of the basis, so the verdict no longer depends on it.
 
-The search starts from the eigenvector of ``sum_j A_j^2`` (eq. 11) with the
-smallest eigenvalue (Type 2) or the largest (Type 1), or from a warm start,
-and is solved with COBYLA on the unit sphere.
+In a two-dimensional basis the optimum is found in closed form
+(``circle_optimum``): on the circle ``x = (cos t, sin t)``, ``d^2`` is a
+trigonometric polynomial of degree 2 in ``2t``, whose stationary points are
+the roots of a quartic. It is the global optimum, so the verdict does not
+depend on where a local search starts (a local COBYLA search there gave 2 of
+74,472 verdict changes under SVD sign flips in a PUMA campaign: it starts
+from the same point, but the chart's direction flips with the signs). In
+larger bases the search starts from the eigenvector of ``sum_j A_j^2``
+(eq. 11) with the smallest eigenvalue (Type 2) or the largest (Type 1), and
+is solved with COBYLA on the unit sphere. A warm start (last tick's
+solution) is searched locally and kept only when it gives the verdict
+searched for (``keep_warm``): it chooses among acceptable directions, and in
+a two-dimensional basis it never decides whether there is one.
 """
 
 from __future__ import annotations
@@ -142,33 +152,95 @@ def _circle_objective(A, x0, q, sign: float):
     return objective
 
 
+def circle_optimum(A: np.ndarray, maximise: bool) -> np.ndarray:
+    """The global minimiser (or maximiser) of ``d(x)^2`` on the unit circle,
+    for a two-dimensional basis (A: m x 2 x 2), in closed form.
+
+    With ``x = (cos t, sin t)`` and ``phi = 2 t``, each
+    ``D_j = a_j + b_j cos(phi) + c_j sin(phi)``, so ``d^2 = const +
+    al1 cos(phi) + be1 sin(phi) + al2 cos(2 phi) + be2 sin(2 phi)``. Its
+    derivative, times ``2 z^2`` with ``z = exp(i phi)``, is a quartic in z;
+    the optimum is the best of the angles of its roots (a root off the unit
+    circle only adds a candidate point, never a wrong answer).
+    """
+    a = 0.5 * (A[:, 0, 0] + A[:, 1, 1])
+    b = 0.5 * (A[:, 0, 0] - A[:, 1, 1])
+    c = A[:, 0, 1]
+    al1, be1 = 2.0 * float(a @ b), 2.0 * float(a @ c)
+    al2, be2 = 0.5 * float(b @ b - c @ c), float(b @ c)
+    first = math.atan2(be1, al1)  # the stationary points without the 2 phi term
+    phi = [first, first + math.pi]
+    lead = complex(2.0 * be2, 2.0 * al2)
+    if abs(lead) > 1e-9 * (abs(al1) + abs(be1) + abs(lead)):
+        companion = np.zeros((4, 4), dtype=complex)
+        companion[0] = [
+            -complex(be1, al1) / lead,
+            0.0,
+            -complex(be1, -al1) / lead,
+            -lead.conjugate() / lead,
+        ]
+        companion[1, 0] = companion[2, 1] = companion[3, 2] = 1.0
+        phi.extend(np.angle(np.linalg.eigvals(companion)))
+    phi = np.array(phi)
+    f = (
+        al1 * np.cos(phi)
+        + be1 * np.sin(phi)
+        + al2 * np.cos(2 * phi)
+        + be2 * np.sin(2 * phi)
+    )
+    t = 0.5 * float(phi[np.argmax(f) if maximise else np.argmin(f)])
+    return np.array([math.cos(t), math.sin(t)])
+
+
 def search(
     A: np.ndarray,
     *,
     maximise: bool,
     options: SearchOptions,
     warm_start: np.ndarray | None = None,
+    keep_warm: float | None = None,
 ) -> np.ndarray:
     """Unit ``x`` that minimises (Type 2) or maximises (Type 1) ``d(x)^2``.
 
-    COBYLA runs on a chart of the unit sphere around the start ``x0``:
-    ``x(y) = (x0 + Q y) / |x0 + Q y|`` with Q an orthonormal basis of the
-    complement of ``x0`` (p - 1 unknowns, no redundant radial direction).
+    Without a warm start: ``circle_optimum`` for p = 2; for p > 2, COBYLA
+    from the eq. (11) eigenvector, on a chart of the unit sphere around the
+    start ``x0``: ``x(y) = (x0 + Q y) / |x0 + Q y|`` with Q an orthonormal
+    basis of the complement of ``x0`` (p - 1 unknowns, no redundant radial
+    direction).
 
     Args:
         A: the forms of ``displacement_forms`` (m x p x p).
         maximise: Type 1 search instead of Type 2.
         options: COBYLA settings.
-        warm_start: a start in this basis (e.g. last tick's solution); the
-            eq. (11) eigenvector otherwise.
+        warm_start: a start in this basis (e.g. last tick's solution),
+            searched locally with COBYLA.
+        keep_warm: the warm solution is returned only if its ``d`` is at
+            most this (minimising) or above it (maximising), i.e. gives the
+            verdict wanted; otherwise the cold search runs. None keeps it
+            always.
     """
     p = A.shape[1]
     if p == 1:
         return np.ones(1)
     if warm_start is not None:
-        x0, rhobeg = warm_start, options.warm_rhobeg
-    else:
-        x0, rhobeg = bound_start(A, largest=maximise), options.rhobeg
+        x = _local_search(A, warm_start, options.warm_rhobeg, maximise, options)
+        if keep_warm is None:
+            return x
+        d = float(np.linalg.norm(displacement(A, x)))
+        if (d > keep_warm) if maximise else (d <= keep_warm):
+            return x
+    if p == 2:
+        return circle_optimum(A, maximise)
+    return _local_search(
+        A, bound_start(A, largest=maximise), options.rhobeg, maximise, options
+    )
+
+
+def _local_search(
+    A: np.ndarray, x0: np.ndarray, rhobeg: float, maximise: bool, options: SearchOptions
+) -> np.ndarray:
+    """COBYLA from ``x0`` on the chart of ``search``."""
+    p = A.shape[1]
     Q = complement(x0)
     sign = -1.0 if maximise else 1.0
 

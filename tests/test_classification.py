@@ -756,3 +756,25 @@ def test_a_non_zero_degenerate_cluster_is_classified_independently_of_its_basis(
     assert sorted(d.kind for d in rotated.directions) == sorted(
         d.kind for d in base.directions
     )
+
+
+@pytest.mark.parametrize("signs", [(1, 1), (1, -1), (-1, 1), (-1, -1)])
+def test_a_two_direction_cluster_verdict_does_not_depend_on_its_signs(signs):
+    """sigma_5 = 0.040 and sigma_6 = 0.024 form one cluster whose d has two
+    local minima on the circle, the global one Type 2 (d = 0.0008). A local
+    search from the eq. (11) start found it or not depending on the signs of
+    the (u, v) pairs (the chart flips with them): PUMA campaign seed 0,
+    trial 817, tick 150. The closed-form circle optimum finds it always."""
+    q = [2.378497, 2.409623, -3.065643, 2.110694, -0.098436, -4.184951]
+    rq = quantities("puma560", q)
+    S = np.diag([1.0, 1.0, 1.0, 1.0, *signs])
+    c = run(rq, U=rq.U @ S, V=rq.V @ S)
+    cluster = [i for i in range(6) if c.singular_mask[i]]
+    assert cluster == [4, 5]
+    assert (
+        rq.sigma[5] > 0.02
+        and rq.sigma[4] - rq.sigma[5] < PARAMS.degeneracy_gap * rq.sigma[0]
+    )
+    assert sorted(d.kind for d in c.directions) == [TYPE1, TYPE2]
+    (t2,) = [d for d in c.directions if d.kind == TYPE2]
+    assert t2.degenerate

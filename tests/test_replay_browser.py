@@ -11,6 +11,13 @@ foreground than the same page of an empty scene (``StaticHtml()`` of a fresh
 
 Skipped only when no Chromium binary is found; ``.ci/run`` installs Debian's
 ``chromium``.
+
+The screenshot is taken after a real-time wait (``--timeout``), not a
+``--virtual-time-budget``: with Chromium 156 the latter hung at random after
+the scene had rendered (measured: 2 runs in 10 of ``replay.html`` never wrote
+its screenshot, and a CI run hung for the full 180 s), while ``--timeout``
+finished 50 of 50 runs of both pages in about 2 s each, with a second core
+busy. A run that still hangs is killed and retried with a fresh profile.
 """
 
 from __future__ import annotations
@@ -52,12 +59,17 @@ CHROMIUM_FLAGS = (
     "--disable-background-networking",
     "--disable-component-update",
     "--disable-sync",
+    "--disable-dev-shm-usage",
+    # Software WebGL (SwiftShader) must be asked for explicitly: the automatic
+    # fallback on machines without a GPU is deprecated.
+    "--enable-unsafe-swiftshader",
 )
 WINDOW = (1024, 768)  # [px] width, height
-# [ms] of virtual time for the page's scripts to load the scene and render;
-# idle virtual time passes fast, so this costs little wall time.
-VIRTUAL_TIME_BUDGET = 10_000
-CHROMIUM_TIMEOUT = 180  # [s] wall time
+# [ms] Chromium's own limit on the page load before it takes the screenshot;
+# the scene is drawn well within it (the screenshot comes after ~2 s).
+PAGE_TIMEOUT = 5_000
+CHROMIUM_TIMEOUT = 60  # [s] wall time of one attempt, then it is killed
+ATTEMPTS = 3
 TOP_ROWS_SKIPPED = 24  # [px] Meshcat's "Open Controls" bar
 COLOUR_TOLERANCE = 0.08  # per channel, colours in [0, 1]
 # [px] Measured: about 8500 foreground pixels for the PUMA replay against 3500
@@ -69,27 +81,39 @@ MIN_RATIO = 1.5
 def _screenshot(html: Path, work: Path) -> np.ndarray:
     """The RGB screenshot (height x width x 3, floats in [0, 1]) of ``html``."""
     png = work / f"{html.stem}.png"
-    profile = work / f"{html.stem}-profile"  # a fresh profile per run
-    profile.mkdir()
-    command = [
-        CHROMIUM,
-        *CHROMIUM_FLAGS,
-        f"--user-data-dir={profile}",
-        f"--screenshot={png}",
-        f"--window-size={WINDOW[0]},{WINDOW[1]}",
-        f"--virtual-time-budget={VIRTUAL_TIME_BUDGET}",
-        html.as_uri(),
-    ]
-    result = subprocess.run(
-        command,
-        stdin=subprocess.DEVNULL,
-        capture_output=True,
-        text=True,
-        timeout=CHROMIUM_TIMEOUT,
-    )
+    hangs = []
+    for attempt in range(ATTEMPTS):
+        profile = work / f"{html.stem}-profile-{attempt}"  # fresh every attempt
+        profile.mkdir()
+        command = [
+            CHROMIUM,
+            *CHROMIUM_FLAGS,
+            f"--user-data-dir={profile}",
+            f"--screenshot={png}",
+            f"--window-size={WINDOW[0]},{WINDOW[1]}",
+            f"--timeout={PAGE_TIMEOUT}",
+            html.as_uri(),
+        ]
+        try:
+            result = subprocess.run(
+                command,
+                stdin=subprocess.DEVNULL,
+                capture_output=True,
+                text=True,
+                timeout=CHROMIUM_TIMEOUT,
+            )
+            break
+        except subprocess.TimeoutExpired as hang:
+            stderr = (hang.stderr or b"").decode(errors="replace")
+            hangs.append(stderr[-1500:])
+    else:
+        pytest.fail(
+            f"Chromium hung {ATTEMPTS} times on {html.name} (each killed after "
+            f"{CHROMIUM_TIMEOUT} s); the last stderr:\n{hangs[-1]}"
+        )
     assert png.is_file(), (
-        f"Chromium wrote no screenshot (exit code {result.returncode}):\n"
-        f"{result.stderr[-3000:]}"
+        f"Chromium wrote no screenshot (exit code {result.returncode}, after "
+        f"{len(hangs)} hung attempts):\n{result.stderr[-3000:]}"
     )
     image = imread(png)[..., :3]
     assert image.shape == (WINDOW[1], WINDOW[0], 3), image.shape

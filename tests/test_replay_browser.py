@@ -12,12 +12,13 @@ foreground than the same page of an empty scene (``StaticHtml()`` of a fresh
 Skipped only when no Chromium binary is found; ``.ci/run`` installs Debian's
 ``chromium``.
 
-The screenshot is taken after a real-time wait (``--timeout``), not a
-``--virtual-time-budget``: with Chromium 156 the latter hung at random after
-the scene had rendered (measured: 2 runs in 10 of ``replay.html`` never wrote
-its screenshot, and a CI run hung for the full 180 s), while ``--timeout``
-finished 50 of 50 runs of both pages in about 2 s each, with a second core
-busy. A run that still hangs is killed and retried with a fresh profile.
+The screenshot is taken once the page has loaded, with a real-time cap on the
+wait (``--timeout``), not after a ``--virtual-time-budget``: with Chromium 156
+the latter hung at random after the scene had rendered (measured: 2 runs in 10
+of ``replay.html`` never wrote their screenshot, and a CI run hung for the full
+180 s), while ``--timeout`` finished 50 of 50 runs of both pages in about 2 s
+each, with a second core busy. A run that still hangs is killed and retried
+with a fresh profile.
 """
 
 from __future__ import annotations

@@ -31,9 +31,11 @@ from the same point, but the chart's direction flips with the signs). In
 larger bases the search starts from the eigenvector of ``sum_j A_j^2``
 (eq. 11) with the smallest eigenvalue (Type 2) or the largest (Type 1), and
 is solved with COBYLA on the unit sphere. A warm start (last tick's
-solution) is searched locally and kept only when it gives the verdict
-searched for (``keep_warm``): it chooses among acceptable directions, and in
-a two-dimensional basis it never decides whether there is one.
+solution) is searched locally (in a two-dimensional basis in closed form
+too: ``circle_local_optimum``, the optimum a descent from it reaches) and
+kept only when it gives the verdict searched for (``keep_warm``): it chooses
+among acceptable directions, and in a two-dimensional basis it never decides
+whether there is one.
 """
 
 from __future__ import annotations
@@ -132,46 +134,47 @@ def cobyla(objective, x0: np.ndarray, rhobeg: float, tol: float, maxfun: int):
     return x
 
 
-def _circle_objective(A, x0, q, sign: float):
-    """The objective for a two-dimensional basis in plain floats: the chart is
-    one angle-like unknown, and numpy's per-call overhead would dominate."""
-    a0, a1 = float(x0[0]), float(x0[1])
-    q0, q1 = float(q[0]), float(q[1])
-    forms = [(float(Aj[0, 0]), 2.0 * float(Aj[0, 1]), float(Aj[1, 1])) for Aj in A]
-
-    def objective(y):
-        t = float(y[0])
-        x0_, x1_ = a0 + q0 * t, a1 + q1 * t
-        r2 = x0_ * x0_ + x1_ * x1_
-        D = [
-            (f0 * x0_ * x0_ + f1 * x0_ * x1_ + f2 * x1_ * x1_) / r2
-            for f0, f1, f2 in forms
-        ]
-        return sign * sum(Dj * Dj for Dj in D)
-
-    return objective
+def _circle_harmonics(A: np.ndarray) -> tuple[float, float, float, float]:
+    """``(al1, be1, al2, be2)`` of ``d^2(phi) = const + al1 cos(phi) +
+    be1 sin(phi) + al2 cos(2 phi) + be2 sin(2 phi)`` on the circle
+    ``x = (cos t, sin t)``, ``phi = 2 t``, for the forms A (m x 2 x 2)."""
+    # All the dot products in one product: entries of (a00, a01, a11)^T (...)
+    M = A.reshape(A.shape[0], 4)[:, [0, 1, 3]]
+    (g00, g01, g02), (_, g11, g12), (_, _, g22) = (M.T @ M).tolist()
+    # a = (a00 + a11) / 2, b = (a00 - a11) / 2, c = a01
+    a_b = 0.25 * (g00 - g22)
+    a_c = 0.5 * (g01 + g12)
+    b_b = 0.25 * (g00 - 2.0 * g02 + g22)
+    b_c = 0.5 * (g01 - g12)
+    return 2.0 * a_b, 2.0 * a_c, 0.5 * (b_b - g11), b_c
 
 
-def circle_optimum(A: np.ndarray, maximise: bool) -> np.ndarray:
-    """The global minimiser (or maximiser) of ``d(x)^2`` on the unit circle,
-    for a two-dimensional basis (A: m x 2 x 2), in closed form.
+def _circle_derivatives(h, phi: float) -> tuple[float, float, float]:
+    """``d^2`` (less its constant) and its first two derivatives at phi, in
+    plain floats (numpy costs more than the arithmetic on a handful of
+    angles)."""
+    al1, be1, al2, be2 = h
+    c1, s1 = math.cos(phi), math.sin(phi)
+    c2, s2 = c1 * c1 - s1 * s1, 2.0 * s1 * c1
+    f = al1 * c1 + be1 * s1 + al2 * c2 + be2 * s2
+    df = -al1 * s1 + be1 * c1 - 2.0 * al2 * s2 + 2.0 * be2 * c2
+    ddf = -al1 * c1 - be1 * s1 - 4.0 * al2 * c2 - 4.0 * be2 * s2
+    return f, df, ddf
 
-    With ``x = (cos t, sin t)`` and ``phi = 2 t``, each
-    ``D_j = a_j + b_j cos(phi) + c_j sin(phi)``, so ``d^2 = const +
-    al1 cos(phi) + be1 sin(phi) + al2 cos(2 phi) + be2 sin(2 phi)``. Its
-    derivative, times ``2 z^2`` with ``z = exp(i phi)``, is a quartic in z;
-    the optimum is the best of the angles of its roots (a root off the unit
-    circle only adds a candidate point, never a wrong answer).
-    """
-    a = 0.5 * (A[:, 0, 0] + A[:, 1, 1])
-    b = 0.5 * (A[:, 0, 0] - A[:, 1, 1])
-    c = A[:, 0, 1]
-    al1, be1 = 2.0 * float(a @ b), 2.0 * float(a @ c)
-    al2, be2 = 0.5 * float(b @ b - c @ c), float(b @ c)
-    first = math.atan2(be1, al1)  # the stationary points without the 2 phi term
-    phi = [first, first + math.pi]
+
+def _circle_stationary(h) -> list[tuple[float, float, float, float]]:
+    """``(phi, d^2, slope, curvature)`` at the stationary angles of ``d^2``,
+    each polished by two Newton steps. Its derivative, times ``2 z^2`` with
+    ``z = exp(i phi)``, is a quartic in z; without the second harmonic, the
+    stationary angles are ``atan2(be1, al1)`` and its opposite. A root off
+    the unit circle gives a candidate that is not stationary: the callers
+    either only compare values (harmless) or drop it by its slope."""
+    al1, be1, al2, be2 = h
+    first = math.atan2(be1, al1)
+    phis = [first, first + math.pi]
     lead = complex(2.0 * be2, 2.0 * al2)
-    if abs(lead) > 1e-9 * (abs(al1) + abs(be1) + abs(lead)):
+    scale = abs(al1) + abs(be1) + abs(lead)
+    if abs(lead) > 1e-9 * scale:
         companion = np.zeros((4, 4), dtype=complex)
         companion[0] = [
             -complex(be1, al1) / lead,
@@ -180,16 +183,61 @@ def circle_optimum(A: np.ndarray, maximise: bool) -> np.ndarray:
             -lead.conjugate() / lead,
         ]
         companion[1, 0] = companion[2, 1] = companion[3, 2] = 1.0
-        phi.extend(np.angle(np.linalg.eigvals(companion)))
-    phi = np.array(phi)
-    f = (
-        al1 * np.cos(phi)
-        + be1 * np.sin(phi)
-        + al2 * np.cos(2 * phi)
-        + be2 * np.sin(2 * phi)
-    )
-    t = 0.5 * float(phi[np.argmax(f) if maximise else np.argmin(f)])
-    return np.array([math.cos(t), math.sin(t)])
+        phis.extend(np.angle(np.linalg.eigvals(companion)).tolist())
+    out = []
+    for phi in phis:
+        f, df, ddf = _circle_derivatives(h, phi)
+        for _ in range(2):
+            if abs(df) <= 1e-14 * scale or abs(ddf) <= 1e-12 * scale:
+                break
+            phi -= df / ddf
+            f, df, ddf = _circle_derivatives(h, phi)
+        out.append((phi, f, df, ddf))
+    return out
+
+
+def _on_circle(phi: float, near: np.ndarray | None = None) -> np.ndarray:
+    """The unit x at ``t = phi / 2``, signed to point along ``near``."""
+    t = 0.5 * phi
+    x = np.array([math.cos(t), math.sin(t)])
+    if near is not None and x @ near < 0:
+        x = -x
+    return x
+
+
+def circle_optimum(A: np.ndarray, maximise: bool) -> np.ndarray:
+    """The global minimiser (or maximiser) of ``d(x)^2`` on the unit circle,
+    for a two-dimensional basis (A: m x 2 x 2), in closed form: the best of
+    the stationary angles of ``_circle_stationary``."""
+    candidates = _circle_stationary(_circle_harmonics(A))
+    best = (max if maximise else min)(candidates, key=lambda c: c[1])
+    return _on_circle(best[0])
+
+
+def circle_local_optimum(A: np.ndarray, x0: np.ndarray, maximise: bool) -> np.ndarray:
+    """The optimum that a descent (ascent) of ``d(x)^2`` from ``x0`` on the
+    unit circle reaches, in closed form: the first local minimum (maximum)
+    among the stationary angles in the downhill (uphill) direction from
+    ``x0``; signed to point along ``x0``. A warm start from last tick's
+    direction thus moves with the subspace and does not jump to another
+    optimum of the same verdict."""
+    x0 = np.asarray(x0, dtype=float)
+    h = _circle_harmonics(A)
+    phi0 = 2.0 * math.atan2(float(x0[1]), float(x0[0]))
+    sense = -1.0 if maximise else 1.0  # minimise sense * d^2
+    _, slope, curvature = _circle_derivatives(h, phi0)
+    scale = abs(h[0]) + abs(h[1]) + 2.0 * (abs(h[2]) + abs(h[3]))
+    optima = [
+        phi
+        for phi, _, df, ddf in _circle_stationary(h)
+        if abs(df) <= 1e-9 * scale and sense * ddf > 0
+    ]
+    if not optima or (abs(slope) <= 1e-12 * scale and sense * curvature > 0):
+        # d^2 constant on the circle, or x0 already at an optimum
+        return x0 / np.linalg.norm(x0)
+    downhill = -math.copysign(1.0, sense * slope)
+    best = min(optima, key=lambda phi: (downhill * (phi - phi0)) % (2.0 * math.pi))
+    return _on_circle(best, near=x0)
 
 
 def search(
@@ -213,7 +261,8 @@ def search(
         maximise: Type 1 search instead of Type 2.
         options: COBYLA settings.
         warm_start: a start in this basis (e.g. last tick's solution),
-            searched locally with COBYLA.
+            searched locally: ``circle_local_optimum`` for p = 2, COBYLA
+            on the chart around it for p > 2.
         keep_warm: the warm solution is returned only if its ``d`` is at
             most this (minimising) or above it (maximising), i.e. gives the
             verdict wanted; otherwise the cold search runs. None keeps it
@@ -223,7 +272,10 @@ def search(
     if p == 1:
         return np.ones(1)
     if warm_start is not None:
-        x = _local_search(A, warm_start, options.warm_rhobeg, maximise, options)
+        if p == 2:
+            x = circle_local_optimum(A, warm_start, maximise)
+        else:
+            x = _local_search(A, warm_start, options.warm_rhobeg, maximise, options)
         if keep_warm is None:
             return x
         d = float(np.linalg.norm(displacement(A, x)))
@@ -239,7 +291,7 @@ def search(
 def _local_search(
     A: np.ndarray, x0: np.ndarray, rhobeg: float, maximise: bool, options: SearchOptions
 ) -> np.ndarray:
-    """COBYLA from ``x0`` on the chart of ``search``."""
+    """COBYLA from ``x0`` on the chart of ``search`` (p > 2)."""
     p = A.shape[1]
     Q = complement(x0)
     sign = -1.0 if maximise else 1.0
@@ -248,14 +300,10 @@ def _local_search(
         x = x0 + Q @ y
         return x / np.sqrt(x @ x)
 
-    if p == 2:
-        objective = _circle_objective(A, x0, Q[:, 0], sign)
-    else:
-
-        def objective(y):
-            x = on_sphere(y)
-            D = (A @ x) @ x
-            return sign * (D @ D)
+    def objective(y):
+        x = on_sphere(y)
+        D = (A @ x) @ x
+        return sign * (D @ D)
 
     y = cobyla(
         objective, np.zeros(p - 1), rhobeg, options.tolerance, options.max_iterations

@@ -7,6 +7,7 @@ import pytest
 
 from singularity_osc.core.degenerate import (
     SearchOptions,
+    circle_local_optimum,
     circle_optimum,
     displacement,
     search,
@@ -128,3 +129,74 @@ def test_warm_type1_search_is_kept_only_when_it_gives_type1():
     assert np.sqrt(d2(A, x)) == pytest.approx(0.024, rel=1e-3)
     x = search(A, maximise=True, options=options, warm_start=warm, keep_warm=0.01)
     np.testing.assert_allclose(x, local)
+
+
+def descent_on_the_scan(A, x0, maximise):
+    """Oracle for ``circle_local_optimum``: walk the dense scan of the half
+    circle (periodic: t and t + pi are the same direction) from the point
+    nearest ``x0`` to neighbours that are better, until none is."""
+    values = -scanned(A) if maximise else scanned(A)
+    values = values[:-1]  # the last angle (pi) repeats the first (0)
+    n = len(values)
+    i = int(np.argmax(np.abs(CIRCLE[:-1] @ x0)))
+    while True:
+        left, right = values[(i - 1) % n], values[(i + 1) % n]
+        if min(left, right) >= values[i]:
+            return CIRCLE[i]
+        i = (i - 1) % n if left < right else (i + 1) % n
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 6])
+@pytest.mark.parametrize("maximise", [False, True])
+def test_circle_local_optimum_is_the_optimum_a_descent_reaches(m, maximise):
+    rng = np.random.default_rng(100 + m)
+    for _ in range(30):
+        A = random_forms(m, rng)
+        x0 = unit(rng.standard_normal(2))
+        x = circle_local_optimum(A, x0, maximise)
+        oracle = descent_on_the_scan(A, x0, maximise)
+        assert np.linalg.norm(x) == pytest.approx(1.0, abs=1e-12)
+        assert x @ x0 >= 0.0  # signed along the warm start
+        assert abs(x @ oracle) == pytest.approx(1.0, abs=1e-8)  # same direction
+        # and it is a stationary point at least as good as the scan's
+        if maximise:
+            assert d2(A, x) >= d2(A, oracle) - 1e-12
+        else:
+            assert d2(A, x) <= d2(A, oracle) + 1e-12
+
+
+def test_circle_local_optimum_at_an_optimum_stays_there():
+    A = two_minima_forms()
+    for x0 in (unit([1, 1]), unit([1, -1]), -unit([1, 1])):
+        np.testing.assert_allclose(circle_local_optimum(A, x0, False), x0, atol=1e-9)
+
+
+@pytest.mark.parametrize("signs", [(1, -1), (-1, 1), (-1, -1)])
+def test_warm_search_follows_a_sign_flip_of_the_basis(signs):
+    """With the basis columns flipped by S and the warm start with them, the
+    warm solution is S times the unflipped one: same direction, same type."""
+    rng = np.random.default_rng(11)
+    S = np.diag(np.array(signs, dtype=float))
+    options = SearchOptions()
+    for _ in range(50):
+        A = random_forms(2, rng)
+        s = rng.choice([-1.0, 1.0], size=2)
+        flipped = s[:, None, None] * (S @ A @ S)
+        warm = unit(rng.standard_normal(2))
+        for maximise in (False, True):
+            for keep in (None, 0.5, 2.0):
+                x = search(
+                    A,
+                    maximise=maximise,
+                    options=options,
+                    warm_start=warm,
+                    keep_warm=keep,
+                )
+                y = search(
+                    flipped,
+                    maximise=maximise,
+                    options=options,
+                    warm_start=S @ warm,
+                    keep_warm=keep,
+                )
+                assert abs((S @ x) @ y) == pytest.approx(1.0, abs=1e-8)

@@ -12,7 +12,7 @@ Prints medians and 99th percentiles for each robot:
   ``plain``; then the real-time factor of a tracking scenario per robot, and
   the targets;
 - kinematics: one random configuration per call (inside the joint limits);
-- classifier: ``classify`` per tick on sequences of configurations that keep
+- classifier: ``classify_quantities`` per tick on sequences of configurations that keep
   the case (regular, one direction near / at the singularity, the PUMA's
   degenerate double zero cold and warm-started, the Panda's exact
   outstretched singularity with its redundant kernel);
@@ -41,7 +41,7 @@ from pydrake.systems.primitives import ConstantValueSource
 from singularity_osc.cli import bench_controller
 from singularity_osc.cli.common import CliError
 from singularity_osc.core import kinematics
-from singularity_osc.core.classification import ClassifierParams, classify
+from singularity_osc.core.classification import ClassifierParams, classify_quantities
 from singularity_osc.core.hessian import kinematic_hessian
 from singularity_osc.core.robot_quantities import (
     compute_robot_quantities,
@@ -221,25 +221,16 @@ def _classifier_cases(robot: str, info, calls: int, rng) -> dict:
 
 
 def _time_classify(quantities: list, params: ClassifierParams, warm: bool):
-    """Per-call time [us] of ``classify`` over the sequence, and the last
-    answer. Warm: each call gets the previous call's directions."""
+    """Per-call time [us] of ``classify_quantities`` (what
+    ``SingularityClassifier`` calls) over the sequence, and the last answer.
+    Warm: each call gets the previous call's directions."""
     out = np.empty(len(quantities))
     clock = time.perf_counter_ns
     previous = ()
     c = None
     for i, rq in enumerate(quantities):
         t0 = clock()
-        c = classify(
-            J=rq.J,
-            H=rq.H,
-            U=rq.U,
-            sigma=rq.sigma,
-            V=rq.V,
-            Lambda_inv=rq.Lambda_inv,
-            lambda_dir=rq.lambda_dir,
-            params=params,
-            previous=previous if warm else (),
-        )
+        c = classify_quantities(rq, params, previous if warm else ())
         out[i] = clock() - t0
         previous = c.directions
     return out * 1e-3, c
@@ -257,7 +248,7 @@ def classifier_rows(robot: str, calls: int, seed: int = 0) -> list[dict]:
 
     rows = []
     for case, (qs, warm) in _classifier_cases(robot, info, calls, rng).items():
-        # Made before timing: the rows are the cost of classify alone.
+        # Made before timing: the rows are the cost of the classification alone.
         rqs = [evaluate_all(quantities(q)) for q in qs]
         _time_classify(rqs[:WARM_UP], params, warm)
         us, last = _time_classify(rqs, params, warm)

@@ -467,6 +467,24 @@ def classify(
     mask = singular_mask(lambda_dir, U, params, previous)
     if not mask.any():
         return Classification(sigma, lambda_dir, mask, (), params.lambda_min)
+    return _classify_singular(
+        mask, J, H, U, sigma, V, Lambda_inv, lambda_dir, params, previous
+    )
+
+
+def _classify_singular(
+    mask: np.ndarray,
+    J: np.ndarray,
+    H: np.ndarray,
+    U: np.ndarray,
+    sigma: np.ndarray,
+    V: np.ndarray,
+    Lambda_inv: np.ndarray,
+    lambda_dir: np.ndarray,
+    params: ClassifierParams,
+    previous: Sequence[SingularDirection],
+) -> Classification:
+    """``classify`` once ``singular_mask`` has found a singular direction."""
     hints: dict[int, list[np.ndarray]] = {TYPE1: [], TYPE2: []}
     for d in previous:
         hints[d.kind].append(d.v)
@@ -509,16 +527,17 @@ def classify_quantities(
     mask = singular_mask(rq.lambda_dir, rq.U, params, previous)
     if not mask.any():
         return Classification(rq.sigma, rq.lambda_dir, mask, (), params.lambda_min)
-    return classify(
-        J=rq.J,
-        H=rq.H,
-        U=rq.U,
-        sigma=rq.sigma,
-        V=rq.V,
-        Lambda_inv=rq.Lambda_inv,
-        lambda_dir=rq.lambda_dir,
-        params=params,
-        previous=previous,
+    return _classify_singular(
+        mask,
+        rq.J,
+        rq.H,
+        rq.U,
+        rq.sigma,
+        rq.V,
+        rq.Lambda_inv,
+        rq.lambda_dir,
+        params,
+        previous,
     )
 
 

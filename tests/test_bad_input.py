@@ -24,7 +24,7 @@ from singularity_osc import cli
 from singularity_osc.cli import compare as compare_cli
 from singularity_osc.core.classification import (
     ClassifierParams,
-    classify,
+    classify_quantities,
     task_split,
 )
 from singularity_osc.core.degenerate import SearchOptions
@@ -76,16 +76,7 @@ def quantities(pose: str):
     x = state(pose)
     plant.SetPositionsAndVelocities(context, x)
     rq = compute_robot_quantities(plant, context, info.task_frame, state=x)
-    c = classify(
-        J=rq.J,
-        H=rq.H,
-        U=rq.U,
-        sigma=rq.sigma,
-        V=rq.V,
-        Lambda_inv=rq.Lambda_inv,
-        lambda_dir=rq.lambda_dir,
-        params=ClassifierParams(),
-    )
+    c = classify_quantities(rq, ClassifierParams())
     split = task_split(c, rq.U, rq.J, rq.A_inv, rq.Lambda_inv) if c.directions else None
     return rq, c, split
 

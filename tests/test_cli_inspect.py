@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from singularity_osc.cli import main
-from singularity_osc.core.classification import ClassifierParams, classify
+from singularity_osc.core.classification import ClassifierParams, classify_quantities
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.models import make_robot_plant
 from singularity_osc.models.puma560 import NAMED_POSES, Q3_ELBOW_LOCK
@@ -119,16 +119,7 @@ def core_classification(robot, q, **params):
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
     rq = compute_robot_quantities(plant, context, info.task_frame)
-    return classify(
-        J=rq.J,
-        H=rq.H,
-        U=rq.U,
-        sigma=rq.sigma,
-        V=rq.V,
-        Lambda_inv=rq.Lambda_inv,
-        lambda_dir=rq.lambda_dir,
-        params=ClassifierParams(**params),
-    )
+    return classify_quantities(rq, ClassifierParams(**params))
 
 
 SINGULAR_KEYS = {

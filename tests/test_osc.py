@@ -13,7 +13,11 @@ import functools
 import numpy as np
 import pytest
 
-from singularity_osc.core.classification import ClassifierParams, classify, task_split
+from singularity_osc.core.classification import (
+    ClassifierParams,
+    classify_quantities,
+    task_split,
+)
 from singularity_osc.core.osc import (
     OscParams,
     damped_inertia,
@@ -61,16 +65,7 @@ def forward_dynamics(name, rq, tau):
 
 
 def classified(rq):
-    c = classify(
-        J=rq.J,
-        H=rq.H,
-        U=rq.U,
-        sigma=rq.sigma,
-        V=rq.V,
-        Lambda_inv=rq.Lambda_inv,
-        lambda_dir=rq.lambda_dir,
-        params=ClassifierParams(),
-    )
+    c = classify_quantities(rq, ClassifierParams())
     return c, task_split(c, rq.U, rq.J, rq.A_inv, rq.Lambda_inv)
 
 

@@ -19,7 +19,7 @@ from singularity_osc.core.classification import (
     TYPE1,
     TYPE2,
     ClassifierParams,
-    classify,
+    classify_quantities,
     contract_task,
     task_split,
 )
@@ -84,16 +84,7 @@ def make_case(name, q, v=None) -> Case:
     plant.SetPositions(context, q)
     plant.SetVelocities(context, np.zeros(info.num_joints) if v is None else v)
     rq = compute_robot_quantities(plant, context, info.task_frame)
-    c = classify(
-        J=rq.J,
-        H=rq.H,
-        U=rq.U,
-        sigma=rq.sigma,
-        V=rq.V,
-        Lambda_inv=rq.Lambda_inv,
-        lambda_dir=rq.lambda_dir,
-        params=ClassifierParams(),
-    )
+    c = classify_quantities(rq, ClassifierParams())
     split = task_split(c, rq.U, rq.J, rq.A_inv, rq.Lambda_inv)
     S, W = (plant.GetFrameByName(f).CalcPoseInWorld(context).translation()
             for f in REACH_FRAMES[name])  # fmt: skip

@@ -19,7 +19,7 @@ from singularity_osc.core.classification import (
     TYPE2,
     Classification,
     ClassifierParams,
-    classify,
+    classify_quantities,
     task_split,
 )
 from singularity_osc.core.robot_quantities import compute_robot_quantities
@@ -87,16 +87,7 @@ def inputs(key) -> Inputs:
     v = 0.3 * np.random.default_rng(0).uniform(-1, 1, info.num_joints)
     plant.SetVelocities(context, v)
     rq = compute_robot_quantities(plant, context, info.task_frame)
-    c = classify(
-        J=rq.J,
-        H=rq.H,
-        U=rq.U,
-        sigma=rq.sigma,
-        V=rq.V,
-        Lambda_inv=rq.Lambda_inv,
-        lambda_dir=rq.lambda_dir,
-        params=ClassifierParams(),
-    )
+    c = classify_quantities(rq, ClassifierParams())
     # As SingularityClassifier: None outside the neighbourhood.
     split = task_split(c, rq.U, rq.J, rq.A_inv, rq.Lambda_inv) if c.directions else None
     return Inputs(info, rq, c, split)

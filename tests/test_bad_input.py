@@ -21,7 +21,6 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import PortDataType
 
 from singularity_osc import cli
-from singularity_osc.cli import compare as compare_cli
 from singularity_osc.core.classification import (
     ClassifierParams,
     classify_quantities,
@@ -642,7 +641,7 @@ SCENARIO_ERRORS = [
     [p[1:] for p in SCENARIO_ERRORS],
     ids=[p[0] for p in SCENARIO_ERRORS],
 )
-def test_bad_scenario_file(monkeypatch, capsys, tmp_path, text, fragment):
+def test_bad_scenario_file(capsys, tmp_path, text, fragment):
     path = tmp_path / "scenario.yaml"
     path.write_text(text)
     with pytest.raises(ValueError) as e:
@@ -651,7 +650,6 @@ def test_bad_scenario_file(monkeypatch, capsys, tmp_path, text, fragment):
     assert fragment in str(e.value)
     out = tmp_path / "out"
     code, _, err = run_cli(
-        monkeypatch,
         capsys,
         ["simulate", "--scenario-file", str(path), "--out", str(out)],
     )
@@ -666,10 +664,8 @@ def test_the_valid_scenario_loads():
 # --- the command line -------------------------------------------------------------
 
 
-def run_cli(monkeypatch, capsys, argv):
+def run_cli(capsys, argv):
     """``singularity-osc ARGV`` in this process: (exit code, stdout, stderr)."""
-    if compare_cli not in cli._COMMANDS:
-        monkeypatch.setattr(cli, "_COMMANDS", (*cli._COMMANDS, compare_cli))
     try:
         code = cli.main(argv)
     except SystemExit as e:  # argparse's own errors
@@ -720,21 +716,21 @@ CLI_ERRORS = [
 @pytest.mark.parametrize(
     "argv, fragment", CLI_ERRORS, ids=[" ".join(a) for a, _ in CLI_ERRORS]
 )
-def test_cli_error_is_one_line(monkeypatch, capsys, tmp_path, argv, fragment):
+def test_cli_error_is_one_line(capsys, tmp_path, argv, fragment):
     out = tmp_path / "out"
     if argv[0] != "inspect":
         argv = [*argv, "--out", str(out)]
-    code, stdout, err = run_cli(monkeypatch, capsys, argv)
+    code, stdout, err = run_cli(capsys, argv)
     assert_cli_error(code, err, argv[0], fragment)
     assert stdout == ""
     assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("command", ["simulate", "compare"])
-def test_cli_out_that_is_a_file(monkeypatch, capsys, tmp_path, command):
+def test_cli_out_that_is_a_file(capsys, tmp_path, command):
     out = tmp_path / "out"
     out.write_text("mine")
-    code, _, err = run_cli(monkeypatch, capsys, [command, "--out", str(out)])
+    code, _, err = run_cli(capsys, [command, "--out", str(out)])
     assert_cli_error(code, err, command, "exists and is not a folder")
     assert out.read_text() == "mine"
 
@@ -748,8 +744,8 @@ def test_cli_out_that_is_a_file(monkeypatch, capsys, tmp_path, command):
     ],
     ids=["missing_option", "unknown_option", "exclusive_options"],
 )
-def test_cli_usage_error_is_one_line(monkeypatch, capsys, argv):
-    code, _, err = run_cli(monkeypatch, capsys, argv)
+def test_cli_usage_error_is_one_line(capsys, argv):
+    code, _, err = run_cli(capsys, argv)
     assert code == 2
     assert err.count("\n") == 1, err
 
@@ -767,9 +763,7 @@ def failing_simulate(monkeypatch, capsys, tmp_path):
     monkeypatch.setattr(simulation, "Simulator", FailingSimulator)
     out = tmp_path / "out"
     argv = ["simulate", "--scenario", "puma_multi", "--duration", "0.2"]
-    code, _, err = run_cli(
-        monkeypatch, capsys, [*argv, "--no-progress", "--out", str(out)]
-    )
+    code, _, err = run_cli(capsys, [*argv, "--no-progress", "--out", str(out)])
     return code, err
 
 

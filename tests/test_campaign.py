@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from singularity_osc import cli
-from singularity_osc.cli import campaign as campaign_cli
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.diagrams import campaign as dut
 from singularity_osc.models import robot_names
@@ -20,14 +19,11 @@ HAVE_DASK = importlib.util.find_spec("dask") is not None and (
 )
 
 
-def run_cli(monkeypatch, capsys, argv):
-    """``cli.main(argv)`` (a list, or a string split at spaces) with the
-    command registered (also before it is in ``cli._COMMANDS``); returns
+def run_cli(capsys, argv):
+    """``cli.main(argv)`` (a list, or a string split at spaces); returns
     (exit code, stdout, stderr)."""
     if isinstance(argv, str):
         argv = argv.split()
-    if campaign_cli not in cli._COMMANDS:
-        monkeypatch.setattr(cli, "_COMMANDS", (*cli._COMMANDS, campaign_cli))
     code = cli.main(argv)
     out, err = capsys.readouterr()
     return code, out, err
@@ -262,9 +258,8 @@ def test_aggregate_without_reachable_goals_reports_none():
 # --- the command ---------------------------------------------------------------------
 
 
-def test_tiny_campaign_prints_one_json_object(monkeypatch, capsys):
+def test_tiny_campaign_prints_one_json_object(capsys):
     code, out, err = run_cli(
-        monkeypatch,
         capsys,
         "campaign --robot panda --trials 4 --duration 0.3 --workers 2 --seed 1 --json",
     )
@@ -281,10 +276,9 @@ def test_tiny_campaign_prints_one_json_object(monkeypatch, capsys):
     assert "4/4 runs" in err  # the progress bar
 
 
-def test_table_and_out_file(monkeypatch, capsys, tmp_path):
+def test_table_and_out_file(capsys, tmp_path):
     out_file = tmp_path / "campaign.json"
     code, out, err = run_cli(
-        monkeypatch,
         capsys,
         [
             *"campaign --robot puma560 --trials 1 --duration 0.05".split(),
@@ -311,18 +305,17 @@ def test_table_and_out_file(monkeypatch, capsys, tmp_path):
         (["--robot", "panda", "--trials", "2", "--duration", "nan"], "--duration"),
     ],
 )
-def test_bad_arguments_give_one_line_errors(monkeypatch, capsys, argv, message):
-    code, out, err = run_cli(monkeypatch, capsys, ["campaign", *argv])
+def test_bad_arguments_give_one_line_errors(capsys, argv, message):
+    code, out, err = run_cli(capsys, ["campaign", *argv])
     assert code == 2
     assert out == ""
     assert err.count("\n") == 1 and message in err
     assert err.startswith("singularity-osc campaign: error: ")
 
 
-def test_unreachable_scheduler_fails_fast_with_one_line(monkeypatch, capsys):
+def test_unreachable_scheduler_fails_fast_with_one_line(capsys):
     t0 = time.perf_counter()
     code, out, err = run_cli(
-        monkeypatch,
         capsys,
         "campaign --robot panda --trials 2 --dask-scheduler tcp://127.0.0.1:9 "
         "--dask-timeout 1",
@@ -340,7 +333,6 @@ def test_missing_dask_names_the_extra(monkeypatch, capsys):
     for name in ("dask", "dask.distributed", "distributed"):
         monkeypatch.setitem(sys.modules, name, None)  # import raises ImportError
     code, out, err = run_cli(
-        monkeypatch,
         capsys,
         "campaign --robot panda --trials 2 --dask-scheduler tcp://127.0.0.1:8786",
     )

@@ -1,18 +1,15 @@
 """``singularity-osc compare``: the table on hand-made summaries, and the
 command end to end."""
 
-import argparse
 import csv
 import io
 import json
 import re
-import sys
 
 import pytest
 
 from singularity_osc import cli
 from singularity_osc.cli import compare as dut
-from singularity_osc.cli.common import CliError
 from singularity_osc.core.osc import VARIANTS
 
 
@@ -228,17 +225,7 @@ def test_format_value():
 
 
 def main(argv) -> int:
-    """``singularity-osc`` with ``compare`` (registered or not yet)."""
-    if dut in cli._COMMANDS:
-        return cli.main(argv)
-    parser = argparse.ArgumentParser(prog="singularity-osc")
-    dut.add_parser(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(argv)
-    try:
-        return args.run(args)
-    except CliError as e:
-        print(f"singularity-osc {args.command}: error: {e}", file=sys.stderr)
-        return 2
+    return cli.main(argv)
 
 
 def test_compare_end_to_end(capsys, tmp_path):

@@ -1,17 +1,13 @@
 """Closed-loop simulations of the scenarios (``diagrams.simulation``) and the
 ``simulate`` command."""
 
-import argparse
 import json
-import sys
 
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
 from singularity_osc import cli
-from singularity_osc.cli import simulate as simulate_cli
-from singularity_osc.cli.common import CliError
 from singularity_osc.core.osc import VARIANTS
 from singularity_osc.diagrams import simulation as dut
 from singularity_osc.diagrams.scenarios import LoadScenario, scenario_names
@@ -140,17 +136,7 @@ def test_argument_errors(scenarios, tmp_path):
 
 
 def main(argv) -> int:
-    """``singularity-osc`` with ``simulate`` (registered or not yet)."""
-    if simulate_cli in cli._COMMANDS:
-        return cli.main(argv)
-    parser = argparse.ArgumentParser(prog="singularity-osc")
-    simulate_cli.add_parser(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(argv)
-    try:
-        return args.run(args)
-    except CliError as e:
-        print(f"singularity-osc {args.command}: error: {e}", file=sys.stderr)
-        return 2
+    return cli.main(argv)
 
 
 @pytest.mark.parametrize(

@@ -58,6 +58,13 @@ def test_circle_optimum_without_the_second_harmonic():
         assert d2(A, x) == pytest.approx(0.1)
 
 
+def sign_flipped(A, S, rng):
+    """The forms after flipping the basis columns by S (diagonal +-1) and the
+    lost task directions by random signs s: ``A_j -> s_j S A_j S``."""
+    s = rng.choice([-1.0, 1.0], size=len(A))
+    return s[:, None, None] * (S @ A @ S)
+
+
 @pytest.mark.parametrize("signs", [(1, -1), (-1, 1), (-1, -1)])
 def test_cold_search_is_invariant_under_a_sign_flip_of_the_basis(signs):
     """Flipping basis columns maps A_j to s_j S A_j S; the optimum value may
@@ -67,8 +74,7 @@ def test_cold_search_is_invariant_under_a_sign_flip_of_the_basis(signs):
     options = SearchOptions()
     for _ in range(50):
         A = random_forms(2, rng)
-        s = rng.choice([-1.0, 1.0], size=2)
-        flipped = s[:, None, None] * (S @ A @ S)
+        flipped = sign_flipped(A, S, rng)
         for maximise in (False, True):
             a = d2(A, search(A, maximise=maximise, options=options))
             b = d2(flipped, search(flipped, maximise=maximise, options=options))
@@ -180,8 +186,7 @@ def test_warm_search_follows_a_sign_flip_of_the_basis(signs):
     options = SearchOptions()
     for _ in range(50):
         A = random_forms(2, rng)
-        s = rng.choice([-1.0, 1.0], size=2)
-        flipped = s[:, None, None] * (S @ A @ S)
+        flipped = sign_flipped(A, S, rng)
         warm = unit(rng.standard_normal(2))
         for maximise in (False, True):
             for keep in (None, 0.5, 2.0):

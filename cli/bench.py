@@ -39,7 +39,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import ConstantValueSource
 
 from singularity_osc.cli import bench_controller
-from singularity_osc.cli.common import CliError
+from singularity_osc.cli.common import parse_integer
 from singularity_osc.core import kinematics
 from singularity_osc.core.classification import ClassifierParams, classify_quantities
 from singularity_osc.core.hessian import kinematic_hessian
@@ -424,20 +424,6 @@ SECTION_ROWS = {
 }
 
 
-def _parse_count(text: str, option: str) -> int:
-    try:
-        count = int(text)
-    except ValueError:
-        raise CliError(f"{option} expects an integer, got {text!r}") from None
-    if count < 1:
-        raise CliError(f"{option} must be at least 1, got {count}")
-    return count
-
-
-def _parse_calls(text: str) -> int:
-    return _parse_count(text, "--calls")
-
-
 def _print_table(rows: list[dict]) -> None:
     header = f"{'section':10s} {'robot':8s} {'case':30s} {'median [us]':>12s}"
     print(f"{header} {'p99 [us]':>10s}  notes")
@@ -463,8 +449,8 @@ def _print_table(rows: list[dict]) -> None:
 
 
 def run(args) -> int:
-    calls = _parse_calls(args.calls)
-    ticks = _parse_count(args.ticks, "--ticks")
+    calls = parse_integer(args.calls, "--calls")
+    ticks = parse_integer(args.ticks, "--ticks")
     sections = (*SECTIONS, "controller") if args.section == "all" else (args.section,)
     rows = []
     for section in sections:

@@ -127,6 +127,7 @@ from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 from singularity_osc.core.classification import Classification
 from singularity_osc.core.kinematics import gravity_torque
 from singularity_osc.core.robot_quantities import compute_robot_quantities
+from singularity_osc.core.trajectories import min_jerk
 from singularity_osc.diagrams.controller import MakeController
 from singularity_osc.models import add_robot, make_robot_plant
 from singularity_osc.models.panda import Q4_OUTSTRETCHED
@@ -288,15 +289,6 @@ class ActuationProbe(LeafSystem):
         c1 = cpu_clock()
         output.SetFromVector(u)
         self.samples.append((context.get_time(), t1 - t0, c1 - c0))
-
-
-def min_jerk(tau: float) -> tuple[float, float, float]:
-    """s, ds/dtau, d2s/dtau2 of the rest-to-rest quintic at tau in [0, 1]."""
-    tau = min(max(tau, 0.0), 1.0)
-    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
-    ds = 30.0 * tau**2 * (1.0 - tau) ** 2
-    dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau)
-    return s, ds, dds
 
 
 class MinJerkTarget(LeafSystem):

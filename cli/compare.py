@@ -34,7 +34,11 @@ from singularity_osc.cli.common import (
     parse_seconds,
 )
 from singularity_osc.core.osc import VARIANTS
-from singularity_osc.diagrams.scenarios import LoadScenario, scenario_names
+from singularity_osc.diagrams.scenarios import (
+    LoadScenario,
+    scenario_file,
+    scenario_names,
+)
 
 DEFAULT_OUT = Path("out") / "compare"
 TABLE_FILES = ("compare.csv", "compare.json")
@@ -349,8 +353,10 @@ def _scenarios(names: list[str] | None, robots: list[str] | None) -> list[str]:
     """The selected scenario names, checked (shipped order, no duplicates)."""
     known = scenario_names()
     for name in names or ():
-        if name not in known:
-            raise CliError(f"unknown scenario {name!r}; choose from {', '.join(known)}")
+        try:
+            scenario_file(name)
+        except ValueError as e:
+            raise CliError(str(e)) from None
     for robot in robots or ():
         check_robot_name(robot)
     selected = [n for n in known if names is None or n in names]
@@ -378,10 +384,6 @@ def run_one(name: str, variant: str, duration: float | None, out_dir: str) -> fl
         progress=False,
     )
     return time.perf_counter() - t0
-
-
-def _init_worker() -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def _stop(executor: concurrent.futures.ProcessPoolExecutor) -> None:
@@ -420,7 +422,6 @@ def _run_all(jobs, duration, staging: Path, workers: int, say) -> None:
     executor = concurrent.futures.ProcessPoolExecutor(
         max_workers=min(workers, total),
         mp_context=multiprocessing.get_context("spawn"),
-        initializer=_init_worker,
     )
     try:
         futures = {

@@ -224,11 +224,6 @@ def _cache() -> dict:
     return _local.cache
 
 
-def clear_cache() -> None:
-    """Forgets this thread's built models and closed loops (for timing)."""
-    _cache().clear()
-
-
 def reach_bound(plant, info, context: Context) -> tuple[np.ndarray, float]:
     """A point S on joint axis 1 and an upper bound of ``|p_WT - S|``.
 
@@ -638,10 +633,7 @@ def simulate_trial(
     per call) and returns the logs. An exception of the simulation (a
     diverged run) is caught: the logs up to it are returned with ``error``.
     """
-    if not (isinstance(duration, int | float) and math.isfinite(duration)):
-        raise ValueError(f"duration must be a finite number [s], got {duration!r}")
-    if duration <= 0:
-        raise ValueError(f"duration must be positive [s], got {duration!r}")
+    _check_duration(duration)
     spec = sample_trial(robot, seed, index)
     loop, built = _loop(robot)
     info = loop.info
@@ -940,15 +932,19 @@ def aggregate(robot: str, trials: Sequence[dict], **extra) -> dict:
 # --- runners -----------------------------------------------------------------------
 
 
+def _check_duration(duration) -> None:
+    if not (isinstance(duration, int | float) and math.isfinite(duration)):
+        raise ValueError(f"duration must be a finite number [s], got {duration!r}")
+    if duration <= 0:
+        raise ValueError(f"duration must be positive [s], got {duration!r}")
+
+
 def _check_campaign(robot: str, trials: int, seed: int, duration: float) -> None:
     get_robot_spec(robot)
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise ValueError(f"trials must be an integer >= 1, got {trials!r}")
     _check_seed_index(seed, 0)
-    if not (isinstance(duration, int | float) and math.isfinite(duration)):
-        raise ValueError(f"duration must be a finite number [s], got {duration!r}")
-    if duration <= 0:
-        raise ValueError(f"duration must be positive [s], got {duration!r}")
+    _check_duration(duration)
 
 
 def run_local(

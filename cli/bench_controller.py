@@ -15,16 +15,17 @@ arm starts at rest at ``q0`` and is held there, so each run keeps its case
   ``outstretched`` with q4 = ``Q4_OUTSTRETCHED`` + 0.1, PUMA ``elbow_lock``
   with q3 = ``Q3_ELBOW_LOCK`` + 0.05 (checked with the classifier's defaults
   at start-up, and printed);
-- ``degenerate``: the COBYLA search of ``core.degenerate`` runs in the
-  classifier. PUMA ``elbow_wrist_double``: two zero singular values (a
-  degenerate pair: Type 2 search, then Type 1). Panda: the exact
-  ``outstretched`` singularity: one zero singular value whose kernel is 2-D
-  (the lost direction plus the redundancy), so the classifier searches the
-  kernel for the joint direction of largest displacement (the "redundant
-  kernel" case, Type 1). Its singular values are not degenerate in the
-  paired sense; the row is labelled ``degenerate`` because it runs the same
-  search. The exact singularity needs q4 and q5 exactly at their values,
-  and the 1 ms time stepping moves the held arm off it within ~5 ticks
+- ``degenerate``: the search of ``core.degenerate`` runs in the classifier
+  (both poses search a basis of two directions, in closed form). PUMA
+  ``elbow_wrist_double``: two zero singular values (a degenerate pair: Type
+  2 search, then Type 1). Panda: the exact ``outstretched`` singularity: one
+  zero singular value whose kernel is 2-D (the lost direction plus the
+  redundancy), so the classifier searches the kernel for the joint
+  direction of largest displacement (the "redundant kernel" case, Type 1).
+  It has one zero singular value, not a degenerate pair; the row is
+  labelled ``degenerate`` because it runs the same search. The exact
+  singularity needs q4 and q5 exactly at their values, and the 1 ms time
+  stepping moves the held arm off it within ~5 ticks
   (sigma_min above ``zero_tolerance * sigma_1``, after which the classifier
   sees the ordinary one-direction case), so for this pose only the
   simulated plant has q4 and q5 locked (``Joint.Lock``, SAP); the

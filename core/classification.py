@@ -91,7 +91,8 @@ class ClassifierParams:
             of their vectors is still unreliable).
         zero_tolerance: singular values below ``zero_tolerance * sigma_1``
             are zero (J no longer pairs u and v).
-        search: COBYLA settings of the degenerate search.
+        search: COBYLA settings of the degenerate search (bases of three or
+            more; two are searched in closed form).
         warm_start_overlap: warm-start a search from last tick's direction
             when the current basis holds it to at least this norm.
     """
@@ -311,6 +312,7 @@ def _classify_cluster(
         u, v = U_0[:, 0], V_0[:, 0]
         d = float(v @ contract_task(u, H) @ v)
         return [_Found(_kind(d, params), u if d >= 0 else -u, v, False, True)]
+    # From here on p >= 2: every direction found is degenerate.
     type2_v: list[np.ndarray] = []
     if p == m:
         # Eq. (8), Type 2 first; their u are what Type 1 leaves of U_0.
@@ -345,7 +347,7 @@ def _classify_cluster(
         if norm <= params.d_min:
             break  # the rest are Type 2
         u = U_left @ (D / norm)
-        found.append(_Found(TYPE1, u, V_0 @ x, p > 1, True))
+        found.append(_Found(TYPE1, u, V_0 @ x, True, True))
         V_0 = V_0 @ complement(x)
         U_left = U_left @ complement(D / norm)
     remaining = U_left.shape[1]
@@ -353,7 +355,7 @@ def _classify_cluster(
         # Redundant kernel, all remaining Type 2: v as close to last tick's.
         type2_v += _orthonormal_in(V_0, hints.get(TYPE2, []), remaining - len(type2_v))
     for k in range(remaining):
-        found.append(_Found(TYPE2, U_left[:, k], type2_v[k], p > 1, True))
+        found.append(_Found(TYPE2, U_left[:, k], type2_v[k], True, True))
     return found
 
 
@@ -418,8 +420,9 @@ def _finish(
             su = 1.0 if f.kind == TYPE1 else _canonical_sign(u)
             sv = _canonical_sign(v)
         u, v = su * u, sv * v
-        if float(u @ J @ v) < -zero:
-            u = -u
+        sigma = float(u @ J @ v)
+        if sigma < -zero:
+            u, sigma = -u, -sigma
     else:
         if prev is not None:
             dv = v @ prev.v
@@ -427,8 +430,8 @@ def _finish(
         else:
             s = _canonical_sign(v)
         u, v = s * u, s * v
+        sigma = float(u @ J @ v)
     uH = contract_task(u, H)
-    sigma = float(u @ J @ v)
     return SingularDirection(
         slot=slot,
         kind=f.kind,

@@ -51,7 +51,8 @@ from singularity_osc.core.validation import require_positive_fields
 
 @dataclasses.dataclass(frozen=True)
 class SearchOptions:
-    """COBYLA settings of the degenerate search.
+    """COBYLA settings of the degenerate search in bases of three or more
+    directions (a basis of two is searched in closed form).
 
     Attributes:
         rhobeg: initial trust-region radius from the eq. (11) start.

@@ -219,7 +219,8 @@ class _MinJerkPiece(_Piece):
         self._dp = np.asarray(dp, dtype=float)
         self._axis = np.asarray(axis, dtype=float)
         self._angle = float(angle)
-        self._w = self._axis * self._angle  # the rotation vector of the motion
+        # [dp; w]: the whole motion as a twist, w the rotation vector
+        self._twist = np.concatenate([self._dp, self._axis * self._angle])
         self._end = self._pose(1.0)
 
     def _pose(self, s: float) -> RigidTransform:
@@ -233,9 +234,7 @@ class _MinJerkPiece(_Piece):
     def evaluate(self, t: float):
         T = self.duration
         s, ds, dds = min_jerk(t / T)
-        V = np.concatenate([self._dp, self._w]) * (ds / T)
-        A = np.concatenate([self._dp, self._w]) * (dds / (T * T))
-        return self._pose(s), V, A
+        return self._pose(s), self._twist * (ds / T), self._twist * (dds / (T * T))
 
 
 class _SinusoidPiece(_Piece):

@@ -182,20 +182,23 @@ class ExitTransition(LeafSystem):
         )
 
     def _inputs(self, context: Context, *, check_all: bool = True):
-        """(held state, inside, robot quantities, cached pose-error thunk).
+        """(held state, inside, robot quantities, cached pose-error thunk,
+        PD task command, goal velocity or None).
 
         With ``check_all`` every input is checked, also those that the
         current mode does not use, so that a bad input is reported where it
         enters; the update leaves out the two it never reads (the task
         command and the goal velocity depend on time: reading them in the
-        update phase would compute them once more per tick).
+        update phase would compute them once more per tick), and gets None
+        for both.
         """
         rq = eval_robot_quantities(self._robot_quantities, context)
         X_WD = eval_finite_pose(self._desired_pose, context)
+        F_pd = V_WD = None
         if check_all:
-            eval_finite(self._pd_task_command, context)
+            F_pd = eval_finite(self._pd_task_command, context)
             if self._desired_velocity.HasValue(context):
-                eval_finite(self._desired_velocity, context)
+                V_WD = eval_finite(self._desired_velocity, context)
         memo = []
 
         def error():
@@ -209,29 +212,26 @@ class ExitTransition(LeafSystem):
             eval_finite(self._in_neighbourhood, context)[0] > 0.5,
             rq,
             error,
+            F_pd,
+            V_WD,
         )
 
     @timed(kind="update")
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        held, inside, rq, error = self._inputs(context, check_all=False)
+        held, inside, rq, error, _, _ = self._inputs(context, check_all=False)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
             update_exit_transition(held, inside, rq.V_WT, error, self._params)
         )
 
     @timed
     def _calc_task_command(self, context: Context, output: BasicVector) -> None:
-        held, inside, rq, error = self._inputs(context)
+        held, inside, rq, error, F_pd, V_WD = self._inputs(context)
         x = ExitTransitionState(
             switch_exit_transition(held, inside, rq.V_WT, error, self._params)
         )
         if x.mode < 0.5:
-            output.SetFromVector(eval_finite(self._pd_task_command, context))
+            output.SetFromVector(F_pd)
             return
-        V_WD = (
-            eval_finite(self._desired_velocity, context)
-            if self._desired_velocity.HasValue(context)
-            else None
-        )
         output.SetFromVector(
             velocity_saturated_command(
                 error(),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -62,6 +63,13 @@ def parse_integer(text, option: str, minimum: int = 1) -> int:
     if value < minimum:
         raise CliError(f"{option} must be at least {minimum}, got {text!r}")
     return value
+
+
+def check_out_dir(out: Path) -> Path:
+    """``out`` unless it exists and is not a folder (a ``CliError``)."""
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {out} exists and is not a folder")
+    return out
 
 
 def check_robot_name(name: str) -> str:

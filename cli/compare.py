@@ -29,6 +29,7 @@ from pathlib import Path
 
 from singularity_osc.cli.common import (
     CliError,
+    check_out_dir,
     check_robot_name,
     parse_integer,
     parse_seconds,
@@ -467,9 +468,7 @@ def run(args) -> int:
         else parse_integer(args.workers, "--workers")
     )
     names = _scenarios(args.scenario, args.robot)
-    out = args.out if args.out is not None else DEFAULT_OUT
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {out} exists and is not a folder")
+    out = check_out_dir(args.out if args.out is not None else DEFAULT_OUT)
 
     def say(text: str) -> None:
         if not args.no_progress:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from singularity_osc.cli.common import CliError, parse_seconds
+from singularity_osc.cli.common import CliError, check_out_dir, parse_seconds
 from singularity_osc.core.osc import VARIANTS
 from singularity_osc.diagrams.scenarios import LoadScenario, scenario_names
 
@@ -91,9 +91,7 @@ def run(args) -> int:
         raise CliError(
             f"--compare-with {args.compare_with} is the simulated controller"
         )
-    out = args.out or Path("out") / f"{scenario.name}_{controller}"
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {out} exists and is not a folder")
+    out = check_out_dir(args.out or Path("out") / f"{scenario.name}_{controller}")
 
     # Imported here: the simulation pulls in matplotlib and the controller.
     from singularity_osc.diagrams.simulation import run_simulation

@@ -84,6 +84,7 @@ from singularity_osc.diagrams.simulation import (
     JOINT_LIMIT_BAND,
     JOINT_LIMIT_TOLERANCE,
     TIME_STEP,
+    check_duration,
 )
 from singularity_osc.models import add_robot, get_robot_spec, make_robot_plant
 from singularity_osc.models.panda import Q4_OUTSTRETCHED, axes137_q4_q6
@@ -633,7 +634,7 @@ def simulate_trial(
     per call) and returns the logs. An exception of the simulation (a
     diverged run) is caught: the logs up to it are returned with ``error``.
     """
-    _check_duration(duration)
+    check_duration(duration)
     spec = sample_trial(robot, seed, index)
     loop, built = _loop(robot)
     info = loop.info
@@ -756,9 +757,8 @@ def run_trial(
     limit = info.torque_limit
     torque_excess = _finite_max(np.abs(tau) - limit) if len(tau) else -math.inf
     saturated = np.any(np.abs(tau) >= limit - TORQUE_LIMIT_TOLERANCE, axis=1)
-    joint_excess = (
-        _finite_max(np.maximum(info.q_lower - q, q - info.q_upper)) if len(q) else 0.0
-    )
+    margin = np.minimum(q - info.q_lower, info.q_upper - q)  # < 0: beyond
+    joint_excess = _finite_max(-margin) if len(q) else 0.0
     steps = np.abs(np.diff(tau, axis=0)) if len(tau) > 1 else np.zeros((1, n))
     steps = np.where(np.isfinite(steps), steps, -1.0)
     step_tick, step_joint = np.unravel_index(int(np.argmax(steps)), steps.shape)
@@ -768,7 +768,6 @@ def run_trial(
     step_unsaturated = (
         max(0.0, float(np.max(steps[unsaturated]))) if np.any(unsaturated) else 0.0
     )
-    margin = np.minimum(q - info.q_lower, info.q_upper - q)
     at_limit = np.flatnonzero(np.any(margin < JOINT_LIMIT_BAND, axis=0))
     speed_excess = _finite_max(np.abs(v) - info.v_limit) if len(v) else -math.inf
 
@@ -932,19 +931,12 @@ def aggregate(robot: str, trials: Sequence[dict], **extra) -> dict:
 # --- runners -----------------------------------------------------------------------
 
 
-def _check_duration(duration) -> None:
-    if not (isinstance(duration, int | float) and math.isfinite(duration)):
-        raise ValueError(f"duration must be a finite number [s], got {duration!r}")
-    if duration <= 0:
-        raise ValueError(f"duration must be positive [s], got {duration!r}")
-
-
 def _check_campaign(robot: str, trials: int, seed: int, duration: float) -> None:
     get_robot_spec(robot)
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise ValueError(f"trials must be an integer >= 1, got {trials!r}")
     _check_seed_index(seed, 0)
-    _check_duration(duration)
+    check_duration(duration)
 
 
 def run_local(

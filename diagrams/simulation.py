@@ -401,6 +401,14 @@ class SimulationRun:
     wall_time: float  # [s] of the AdvanceTo calls
 
 
+def check_duration(duration) -> None:
+    """A ``ValueError`` unless ``duration`` is a positive finite number [s]."""
+    if not (isinstance(duration, int | float) and math.isfinite(duration)):
+        raise ValueError(f"duration must be a finite number [s], got {duration!r}")
+    if duration <= 0:
+        raise ValueError(f"duration must be positive [s], got {duration!r}")
+
+
 def simulate(
     scenario: Scenario,
     *,
@@ -420,10 +428,7 @@ def simulate(
         progress: draw a progress bar on stderr.
     """
     duration = scenario.duration if duration is None else duration
-    if not (isinstance(duration, int | float) and math.isfinite(duration)):
-        raise ValueError(f"duration must be a finite number [s], got {duration!r}")
-    if duration <= 0:
-        raise ValueError(f"duration must be positive [s], got {duration!r}")
+    check_duration(duration)
     diagram, h = MakeSimulation(scenario, variant=variant, meshcat=meshcat)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
@@ -633,11 +638,9 @@ def summarize(run: SimulationRun) -> dict:
         else np.zeros(robot.num_joints)
     )
     q = log["q"]
-    below = np.maximum(robot.q_lower - q, 0.0)
-    above = np.maximum(q - robot.q_upper, 0.0)
-    limit_excess = float(np.max(np.maximum(below, above))) if len(q) else 0.0
-    margin = np.minimum(q - robot.q_lower, robot.q_upper - q)
-    at_limit = np.any(margin < JOINT_LIMIT_BAND, axis=1)
+    margin = np.minimum(q - robot.q_lower, robot.q_upper - q)  # < 0: beyond
+    limit_excess = float(np.max(np.maximum(-margin, 0.0))) if len(q) else 0.0
+    near_limit = margin < JOINT_LIMIT_BAND
     peak_v = np.max(np.abs(log["v"]), axis=0)
     t1, t2 = log["type1_active"], log["type2_active"]
     lam3 = np.sort(log["lambda_per_direction"], axis=1)[:, :3]
@@ -658,10 +661,9 @@ def summarize(run: SimulationRun) -> dict:
         "joint_velocity_limit_exceeded": bool(np.any(peak_v > robot.v_limit)),
         "joint_limit_violation": bool(limit_excess > JOINT_LIMIT_TOLERANCE),
         "max_joint_limit_excess": limit_excess,
-        "ticks_at_joint_limit_fraction": float(np.mean(at_limit)),
+        "ticks_at_joint_limit_fraction": float(np.mean(np.any(near_limit, axis=1))),
         "joints_at_limit": [
-            int(j) + 1
-            for j in np.flatnonzero(np.any(margin < JOINT_LIMIT_BAND, axis=0))
+            int(j) + 1 for j in np.flatnonzero(np.any(near_limit, axis=0))
         ],
         "position_error_final": float(log["position_error"][-1]),
         "position_error_rms": _rms(log["position_error"]),

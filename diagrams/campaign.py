@@ -757,8 +757,9 @@ def run_trial(
     limit = info.torque_limit
     torque_excess = _finite_max(np.abs(tau) - limit) if len(tau) else -math.inf
     saturated = np.any(np.abs(tau) >= limit - TORQUE_LIMIT_TOLERANCE, axis=1)
-    margin = np.minimum(q - info.q_lower, info.q_upper - q)  # < 0: beyond
-    joint_excess = _finite_max(-margin) if len(q) else 0.0
+    joint_excess = (
+        _finite_max(np.maximum(info.q_lower - q, q - info.q_upper)) if len(q) else 0.0
+    )
     steps = np.abs(np.diff(tau, axis=0)) if len(tau) > 1 else np.zeros((1, n))
     steps = np.where(np.isfinite(steps), steps, -1.0)
     step_tick, step_joint = np.unravel_index(int(np.argmax(steps)), steps.shape)
@@ -768,6 +769,7 @@ def run_trial(
     step_unsaturated = (
         max(0.0, float(np.max(steps[unsaturated]))) if np.any(unsaturated) else 0.0
     )
+    margin = np.minimum(q - info.q_lower, info.q_upper - q)
     at_limit = np.flatnonzero(np.any(margin < JOINT_LIMIT_BAND, axis=0))
     speed_excess = _finite_max(np.abs(v) - info.v_limit) if len(v) else -math.inf
 

@@ -639,7 +639,8 @@ def summarize(run: SimulationRun) -> dict:
     )
     q = log["q"]
     margin = np.minimum(q - robot.q_lower, robot.q_upper - q)  # < 0: beyond
-    limit_excess = float(np.max(np.maximum(-margin, 0.0))) if len(q) else 0.0
+    # maximum(0, .) first: q exactly at a limit gives +0.0, not -0.0
+    limit_excess = float(np.max(np.maximum(0.0, -margin))) if len(q) else 0.0
     near_limit = margin < JOINT_LIMIT_BAND
     peak_v = np.max(np.abs(log["v"]), axis=0)
     t1, t2 = log["type1_active"], log["type2_active"]

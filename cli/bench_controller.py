@@ -374,7 +374,6 @@ class MinJerkTarget(LeafSystem):
 class ClosedLoop:
     simulator: Simulator
     probe: ActuationProbe
-    controller: object
     classifier_state: Callable[[], np.ndarray] | None  # paper only
 
 
@@ -444,7 +443,7 @@ def make_closed_loop(
             return classifier_context.get_discrete_state(0).value()
 
     simulator.Initialize()
-    return ClosedLoop(simulator, probe, controller, classifier_state)
+    return ClosedLoop(simulator, probe, classifier_state)
 
 
 def _tick(t: float) -> int:

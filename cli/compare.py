@@ -497,12 +497,13 @@ def run(args) -> int:
         except ValueError as e:
             raise CliError(str(e)) from None
         table = markdown_table(rows)
-        (staging / "compare.csv").write_text(csv_text(rows))
-        (staging / "compare.json").write_text(json_text(rows))
+        csv_name, json_name = TABLE_FILES
+        (staging / csv_name).write_text(csv_text(rows))
+        (staging / json_name).write_text(json_text(rows))
         _commit(staging, out)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
-    say(f"wrote {out / 'compare.csv'} and {out / 'compare.json'}")
+    say(f"wrote {out / csv_name} and {out / json_name}")
     sys.stdout.write(table)
     return 0

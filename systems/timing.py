@@ -236,13 +236,10 @@ class CallTimer:
                 cpu_stack[-1] += _cpu_clock() - c0
                 stack[-1] += _clock() - t0
 
-    def per_tick(self, kind: str | None = None) -> dict[tuple[str, float], TickTotals]:
-        """``{(system, context time): TickTotals}`` over the calls of ``kind``
-        (all kinds if None)."""
+    def per_tick(self) -> dict[tuple[str, float], TickTotals]:
+        """``{(system, context time): TickTotals}`` over all calls."""
         sums: dict[tuple[str, float], list[int]] = {}
         for c in self.calls:
-            if kind is not None and c.kind != kind:
-                continue
             s = sums.setdefault((c.system, c.time), [0, 0, 0, 0, 0])
             s[0] += c.exclusive_ns
             s[2] += 1

@@ -614,12 +614,11 @@ def measure_plant_step(
 
 def scenario_segments(robot: str) -> tuple[np.ndarray, list[tuple[float, np.ndarray]]]:
     """(q0, segments) of the robot's tracking scenario."""
-    info = make_robot_plant(robot)[1]
+    plant, info = make_robot_plant(robot)
     if robot == "panda":
         return info.named_poses["ready"], [(2.0, np.array([0.8, 0.0, 0.0]))]
     if robot == "puma560":
         q0 = info.named_poses["elbow_wrist_double"]
-        plant, info = make_robot_plant(robot)
         context = plant.CreateDefaultContext()
         plant.SetPositions(context, q0)
         shoulder = plant.GetFrameByName("puma_link1").CalcPoseInWorld(context)

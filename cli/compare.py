@@ -20,9 +20,7 @@ import json
 import math
 import multiprocessing
 import os
-import shutil
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -40,6 +38,7 @@ from singularity_osc.diagrams.scenarios import (
     scenario_file,
     scenario_names,
 )
+from singularity_osc.diagrams.staging import staged_folder
 
 DEFAULT_OUT = Path("out") / "compare"
 TABLE_FILES = ("compare.csv", "compare.json")
@@ -444,20 +443,6 @@ def _run_all(jobs, duration, staging: Path, workers: int, say) -> None:
     executor.shutdown(wait=True)
 
 
-def _commit(staging: Path, out: Path) -> None:
-    """Moves the staged folder into place (renamed when ``out`` does not
-    exist; entry by entry, replacing ours only, when it does)."""
-    if not out.exists():
-        os.replace(staging, out)
-        return
-    for entry in staging.iterdir():
-        target = out / entry.name
-        if target.is_dir() and not target.is_symlink():
-            shutil.rmtree(target)
-        os.replace(entry, target)
-    staging.rmdir()
-
-
 def run(args) -> int:
     duration = (
         None if args.duration is None else parse_seconds(args.duration, "--duration")
@@ -481,12 +466,8 @@ def run(args) -> int:
         f"{len(VARIANTS)} controllers) in {count} worker "
         f"process{'es' if count > 1 else ''} -> {out}"
     )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(
-        tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent)
-    )
-    try:
-        os.chmod(staging, 0o755)
+    csv_name, json_name = TABLE_FILES
+    with staged_folder(out) as staging:
         _run_all(jobs, duration, staging, workers, say)
         summaries = [
             json.loads((staging / f"{n}_{v}" / "summary.json").read_text())
@@ -497,13 +478,8 @@ def run(args) -> int:
         except ValueError as e:
             raise CliError(str(e)) from None
         table = markdown_table(rows)
-        csv_name, json_name = TABLE_FILES
         (staging / csv_name).write_text(csv_text(rows))
         (staging / json_name).write_text(json_text(rows))
-        _commit(staging, out)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
     say(f"wrote {out / csv_name} and {out / json_name}")
     sys.stdout.write(table)
     return 0

@@ -26,10 +26,7 @@ import importlib.metadata
 import json
 import logging
 import math
-import os
 import platform
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
@@ -73,6 +70,7 @@ from singularity_osc.diagrams.scenarios import (
     nominal_positions,
     validate_scenario,
 )
+from singularity_osc.diagrams.staging import staged_folder
 from singularity_osc.models import RobotInfo, add_robot
 from singularity_osc.systems.singularity_classifier import SingularityClassifier
 from singularity_osc.systems.task_trajectory import TaskTrajectorySource
@@ -794,17 +792,6 @@ def json_ready(x):
     return x
 
 
-def _commit(staging: Path, out_dir: Path) -> None:
-    """Moves the staged files into ``out_dir`` (renamed into place when it
-    does not exist; file by file, replacing ours only, when it does)."""
-    if not out_dir.exists():
-        os.replace(staging, out_dir)
-        return
-    for f in staging.iterdir():
-        os.replace(f, out_dir / f.name)
-    staging.rmdir()
-
-
 def run_simulation(
     scenario: Scenario,
     *,
@@ -846,17 +833,10 @@ def run_simulation(
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise ValueError(f"out_dir {out_dir} exists and is not a directory")
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
     live = meshcat is not None
     if meshcat is None:
         meshcat = start_recording_meshcat()
-    staging = Path(
-        tempfile.mkdtemp(
-            prefix=f".{out_dir.name}.", suffix=".partial", dir=out_dir.parent
-        )
-    )
-    try:
-        os.chmod(staging, 0o755)
+    with staged_folder(out_dir) as staging:
         meshcat.Delete()
         meshcat.DeleteRecording()
         run = simulate(
@@ -885,8 +865,4 @@ def run_simulation(
         )
         write_plots(staging / "plots.png", run, compare)
         (staging / "replay.html").write_text(meshcat.StaticHtml())
-        _commit(staging, out_dir)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
     return summary

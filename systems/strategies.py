@@ -7,6 +7,8 @@ task in the singular joint space per singular direction of their type) to
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
@@ -131,13 +133,7 @@ class _StrategyBase(LeafSystem):
                 f"RobotQuantities of {self._n} joints"
             )
         F_star = eval_finite(self._task_command, context)
-        classification = self._classification.Eval(context)
-        if not isinstance(classification, Classification):
-            raise ValueError(
-                f"{self._name()}: input port 'classification' must carry a "
-                f"Classification, got {type(classification).__name__}"
-            )
-        directions = [d for d in classification.directions if d.kind == self._kind]
+        classification, directions = self._directions(context)
         if not directions:
             return None
         split = self._task_split.Eval(context)
@@ -148,6 +144,18 @@ class _StrategyBase(LeafSystem):
                 f"{type(split).__name__}"
             )
         return classification, directions, rq, split, F_star
+
+    def _directions(self, context: Context):
+        """The classification (checked) and its directions of this type."""
+        classification = self._classification.Eval(context)
+        if not isinstance(classification, Classification):
+            raise ValueError(
+                f"{self._name()}: input port 'classification' must carry a "
+                f"Classification, got {type(classification).__name__}"
+            )
+        return classification, [
+            d for d in classification.directions if d.kind == self._kind
+        ]
 
     def _name(self) -> str:
         return self.get_name() or type(self).__name__
@@ -270,15 +278,14 @@ class Type2Strategy(_StrategyBase):
     def get_output_port_side(self):
         return self._side_port
 
-    def _sides(self, context: Context, inputs) -> np.ndarray:
+    def _sides(self, context: Context, directions, F_star) -> np.ndarray:
+        """The held side per slot, or the first side of a direction new to
+        its slot; ``F_star()`` gives the task command, called only then."""
         stored = context.get_discrete_state(self._side).value()
         sides = np.zeros(_SLOTS)
-        if inputs is None:
-            return sides
-        _, directions, _, _, F_star = inputs
         for d in directions:
             s = stored[d.slot]
-            sides[d.slot] = s if s != 0 else initial_type2_side(d, F_star)
+            sides[d.slot] = s if s != 0 else initial_type2_side(d, F_star())
         return sides
 
     @timed(kind="update")
@@ -286,31 +293,16 @@ class Type2Strategy(_StrategyBase):
         # Reads the task command only when a slot needs a first side: the
         # command depends on time (the desired trajectory), so reading it in
         # the update phase would compute it once more per tick.
-        stored = context.get_discrete_state(self._side).value()
-        classification = self._classification.Eval(context)
-        if not isinstance(classification, Classification):
-            raise ValueError(
-                f"{self._name()}: input port 'classification' must carry a "
-                f"Classification, got {type(classification).__name__}"
-            )
-        sides = np.zeros(_SLOTS)
-        directions = [d for d in classification.directions if d.kind == self._kind]
-        F_star = None
-        for d in directions:
-            if stored[d.slot] != 0:
-                sides[d.slot] = stored[d.slot]
-                continue
-            if F_star is None:
-                F_star = eval_finite(self._task_command, context)
-            sides[d.slot] = initial_type2_side(d, F_star)
-        discrete_state.set_value(self._side, sides)
+        _, directions = self._directions(context)
+        F_star = functools.cache(lambda: eval_finite(self._task_command, context))
+        discrete_state.set_value(self._side, self._sides(context, directions, F_star))
 
     def _calc_tasks(self, context: Context) -> tuple[SjsTask, ...]:
         inputs = self._read(context)
         if inputs is None:
             return ()
-        sides = self._sides(context, inputs)
         _, directions, rq, split, F_star = inputs
+        sides = self._sides(context, directions, lambda: F_star)
         return tuple(
             type2_task(
                 d,

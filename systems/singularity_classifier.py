@@ -156,7 +156,6 @@ class SingularityClassifier(LeafSystem):
         require_positive("SingularityClassifier control_period", control_period)
         self._n = int(num_joints)
         self._layout = ClassificationLayout(self._n)
-        self._memo: tuple[np.ndarray, Classification] | None = None
         self._robot_quantities = self.DeclareAbstractInputPort(
             "robot_quantities", AbstractValue.Make(object())
         )
@@ -247,18 +246,6 @@ class SingularityClassifier(LeafSystem):
     def _stored(self, context: Context) -> np.ndarray:
         return context.get_discrete_state(self._state).value()
 
-    def _unpacked(self, context: Context) -> Classification:
-        """The stored classification as objects. Unpacking is a pure function
-        of the state vector, which the update and the output both need each
-        tick: the last result is kept and reused while the vector is equal."""
-        x = self._stored(context)
-        memo = self._memo
-        if memo is not None and np.array_equal(memo[0], x):
-            return memo[1]
-        c = self._layout.unpack(x, self._params.lambda_min)
-        self._memo = (x.copy(), c)
-        return c
-
     def _input(self, context: Context) -> RobotQuantities:
         rq = self._robot_quantities.Eval(context)
         if not isinstance(rq, RobotQuantities):
@@ -277,13 +264,17 @@ class SingularityClassifier(LeafSystem):
     @timed(kind="update")
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         rq = self._input(context)
-        previous = self._unpacked(context)
+        # The held classification through the output port: Drake caches its
+        # unpacking on the state, so the update and the output share it.
+        previous = self._classification.Eval(context)
         result = classify_quantities(rq, self._params, previous.directions)
         discrete_state.set_value(self._state, self._layout.pack(result))
 
     @timed
     def _calc_classification(self, context: Context, value: AbstractValue) -> None:
-        value.set_value(self._unpacked(context))
+        value.set_value(
+            self._layout.unpack(self._stored(context), self._params.lambda_min)
+        )
 
     @timed
     def _calc_task_split(self, context: Context, value: AbstractValue) -> None:

@@ -33,7 +33,7 @@ Running: ``run_trial(robot, seed, index, duration)`` is a top-level
 (picklable) function that builds the closed loop on first use in each
 process (and thread: the Python systems keep scratch plant contexts) and
 then only makes a fresh context per trial; the trajectory is an abstract
-parameter of the context (``TrajectoryParameterSource``). ``run_local``
+parameter of the context (``TaskTrajectorySource.set_trajectory``). ``run_local``
 runs the trials in a ``ProcessPoolExecutor`` (spawned workers), and
 ``run_dask`` sends the same calls to a Dask cluster (``dask.distributed`` is
 an optional extra, imported only there). A trial's dict is the same, bit for
@@ -61,15 +61,12 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import (
     Context,
     DiagramBuilder,
-    LeafSystem,
-    ValueProducer,
 )
 from pydrake.systems.primitives import LogVectorOutput
 
@@ -89,6 +86,7 @@ from singularity_osc.diagrams.simulation import (
 from singularity_osc.models import add_robot, get_robot_spec, make_robot_plant
 from singularity_osc.models.panda import Q4_OUTSTRETCHED, axes137_q4_q6
 from singularity_osc.models.puma560 import Q3_ELBOW_LOCK, shoulder_lock_q3
+from singularity_osc.systems.task_trajectory import TaskTrajectorySource
 
 DEFAULT_DURATION = 1.5  # [s] simulated per trial
 MOVE_TIME = 1.0  # [s] minimum-jerk move to the goal (at most 2/3 of a run)
@@ -213,7 +211,7 @@ class _Loop:
     diagram: object
     plant: object
     info: object
-    source: TrajectoryParameterSource
+    source: TaskTrajectorySource
     loggers: dict
     exit_state_size: int
     build_time: float  # [s]
@@ -378,67 +376,6 @@ def trial_trajectory(spec: TrialSpec, duration: float) -> TaskTrajectory:
 # --- the closed loop ----------------------------------------------------------------
 
 
-class TrajectoryParameterSource(LeafSystem):
-    """``TaskTrajectorySource`` with the trajectory in the context.
-
-    The ``TaskTrajectory`` is an abstract parameter (``set_trajectory``), so
-    one built Diagram plays a different trajectory in each context.
-
-    .. pydrake_system::
-
-        name: TrajectoryParameterSource
-        output_ports:
-        - desired_pose
-        - desired_velocity
-        - desired_acceleration
-
-    Ports: as ``systems.task_trajectory.TaskTrajectorySource``.
-    """
-
-    def __init__(self):
-        super().__init__()
-        default = TaskTrajectory(RigidTransform())
-        self._parameter = self.DeclareAbstractParameter(AbstractValue.Make(default))
-        self._sample = self.DeclareCacheEntry(
-            "sample",
-            ValueProducer(
-                allocate=AbstractValue.Make(object()).Clone, calc=self._calc_sample
-            ),
-            prerequisites_of_calc={
-                self.time_ticket(),
-                self.all_parameters_ticket(),
-            },
-        )
-        sample_only = {self._sample.ticket()}
-        self.DeclareAbstractOutputPort(
-            "desired_pose",
-            lambda: AbstractValue.Make(RigidTransform()),
-            lambda c, out: out.set_value(self._sample.Eval(c)[0]),
-            prerequisites_of_calc=sample_only,
-        )
-        self.DeclareVectorOutputPort(
-            "desired_velocity",
-            6,
-            lambda c, out: out.SetFromVector(self._sample.Eval(c)[1]),
-            prerequisites_of_calc=sample_only,
-        )
-        self.DeclareVectorOutputPort(
-            "desired_acceleration",
-            6,
-            lambda c, out: out.SetFromVector(self._sample.Eval(c)[2]),
-            prerequisites_of_calc=sample_only,
-        )
-
-    def set_trajectory(self, context: Context, trajectory: TaskTrajectory) -> None:
-        if not isinstance(trajectory, TaskTrajectory):
-            raise ValueError("trajectory must be a TaskTrajectory")
-        context.get_mutable_abstract_parameter(self._parameter).set_value(trajectory)
-
-    def _calc_sample(self, context: Context, value: AbstractValue) -> None:
-        trajectory = context.get_abstract_parameter(self._parameter).get_value()
-        value.set_value(trajectory.evaluate(context.get_time()))
-
-
 _LOGGED = (
     "actuation",
     "unsaturated_actuation",
@@ -459,7 +396,9 @@ def _build_loop(robot: str) -> _Loop:
     controller = builder.AddNamedSystem(
         "controller", MakeController(robot, variant="paper")
     )
-    source = builder.AddNamedSystem("task_trajectory", TrajectoryParameterSource())
+    source = builder.AddNamedSystem(
+        "task_trajectory", TaskTrajectorySource(TaskTrajectory(RigidTransform()))
+    )
     state = plant.get_state_output_port(info.model_instance)
     builder.Connect(state, controller.GetInputPort("estimated_state"))
     builder.Connect(

@@ -27,10 +27,13 @@ class TaskTrajectorySource(LeafSystem):
         desired_acceleration: (6) ``A_WD = [a; alpha]`` in world
             [m/s^2, rad/s^2].
 
-    The outputs depend on time only (no inputs, no state). The trajectory is
-    evaluated once per time, in a cache entry keyed on the time ticket, and
-    the three outputs read it. Before 0 the start pose is held and after
-    ``trajectory.duration`` the final pose, both at rest.
+    The outputs depend on time and on the trajectory only (no inputs, no
+    state). The trajectory is an abstract parameter: the constructor's is the
+    default, and ``set_trajectory`` gives one context another, so one built
+    Diagram can play a different trajectory in each context. It is
+    evaluated once per time, in a cache entry keyed on the time and the
+    parameters, and the three outputs read it. Before 0 the start pose is
+    held and after ``trajectory.duration`` the final pose, both at rest.
 
     Args:
         trajectory: the ``core.trajectories.TaskTrajectory`` to play.
@@ -38,18 +41,15 @@ class TaskTrajectorySource(LeafSystem):
 
     def __init__(self, trajectory: TaskTrajectory):
         super().__init__()
-        if not isinstance(trajectory, TaskTrajectory):
-            raise ValueError(
-                "TaskTrajectorySource: trajectory must be a TaskTrajectory, got "
-                f"{type(trajectory).__name__}"
-            )
+        _check_trajectory(trajectory)
         self._trajectory = trajectory
+        self._parameter = self.DeclareAbstractParameter(AbstractValue.Make(trajectory))
         self._sample = self.DeclareCacheEntry(
             "sample",
             ValueProducer(
                 allocate=AbstractValue.Make(object()).Clone, calc=self._calc_sample
             ),
-            prerequisites_of_calc={self.time_ticket()},
+            prerequisites_of_calc={self.time_ticket(), self.all_parameters_ticket()},
         )
         sample_only = {self._sample.ticket()}
         self._desired_pose = self.DeclareAbstractOutputPort(
@@ -73,7 +73,13 @@ class TaskTrajectorySource(LeafSystem):
 
     @property
     def trajectory(self) -> TaskTrajectory:
+        """The default trajectory (the constructor's)."""
         return self._trajectory
+
+    def set_trajectory(self, context: Context, trajectory: TaskTrajectory) -> None:
+        """Plays ``trajectory`` in ``context`` (this system's context)."""
+        _check_trajectory(trajectory)
+        context.get_mutable_abstract_parameter(self._parameter).set_value(trajectory)
 
     def get_output_port_desired_pose(self):
         return self._desired_pose
@@ -85,7 +91,16 @@ class TaskTrajectorySource(LeafSystem):
         return self._desired_acceleration
 
     def _calc_sample(self, context: Context, value: AbstractValue) -> None:
-        value.set_value(self._trajectory.evaluate(context.get_time()))
+        trajectory = context.get_abstract_parameter(self._parameter).get_value()
+        value.set_value(trajectory.evaluate(context.get_time()))
 
     def _calc_pose(self, context: Context, value: AbstractValue) -> None:
         value.set_value(self._sample.Eval(context)[0])
+
+
+def _check_trajectory(trajectory) -> None:
+    if not isinstance(trajectory, TaskTrajectory):
+        raise ValueError(
+            "TaskTrajectorySource: trajectory must be a TaskTrajectory, got "
+            f"{type(trajectory).__name__}"
+        )

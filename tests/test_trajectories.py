@@ -258,3 +258,19 @@ def test_source_evaluates_once_per_time():
 def test_source_rejects_other_objects():
     with pytest.raises(ValueError, match="TaskTrajectory"):
         TaskTrajectorySource([Hold(1.0)])
+
+
+def test_source_plays_another_trajectory_in_one_context_only():
+    default = TaskTrajectory(X0, [Move(1.0, [0.1, 0, 0])])
+    other = TaskTrajectory(X0, [Move(1.0, [0, 0, -0.2])])
+    dut = TaskTrajectorySource(default)
+    changed, untouched = dut.CreateDefaultContext(), dut.CreateDefaultContext()
+    dut.set_trajectory(changed, other)
+    for context in (changed, untouched):
+        context.SetTime(0.5)
+    port = dut.get_output_port_desired_velocity()
+    np.testing.assert_array_equal(port.Eval(changed), other.evaluate(0.5)[1])
+    np.testing.assert_array_equal(port.Eval(untouched), default.evaluate(0.5)[1])
+    assert dut.trajectory is default
+    with pytest.raises(ValueError, match="TaskTrajectory"):
+        dut.set_trajectory(changed, [Hold(1.0)])

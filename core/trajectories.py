@@ -48,7 +48,7 @@ import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 
-from singularity_osc.core.validation import require_positive
+from singularity_osc.core.validation import is_finite_real, require_positive
 
 _ZERO3 = (0.0, 0.0, 0.0)
 _Z_AXIS = (0.0, 0.0, 1.0)  # any unit axis, for rotations by 0 rad
@@ -88,11 +88,7 @@ class Move:
         require_positive("Move", "duration", self.duration)
         object.__setattr__(self, "offset", _vector3("Move", "offset", self.offset))
         angle = self.rotation_angle
-        if (
-            isinstance(angle, bool)
-            or not isinstance(angle, numbers.Real)
-            or not math.isfinite(angle)
-        ):
+        if not is_finite_real(angle):
             raise ValueError(
                 f"Move.rotation_angle must be a finite number, got {angle!r}"
             )

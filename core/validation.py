@@ -7,6 +7,15 @@ import math
 import numbers
 
 
+def is_finite_real(value) -> bool:
+    """Whether ``value`` is a finite real number (a bool is not one)."""
+    return (
+        not isinstance(value, bool)
+        and isinstance(value, numbers.Real)
+        and math.isfinite(value)
+    )
+
+
 def require_positive(owner: str, name: str, value) -> float:
     """``value`` as a float when it is a real number (not a bool), finite and
     strictly positive.
@@ -14,12 +23,7 @@ def require_positive(owner: str, name: str, value) -> float:
     Raises:
         ValueError: naming ``owner.name`` and the value.
     """
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, numbers.Real)
-        or not math.isfinite(value)
-        or value <= 0.0
-    ):
+    if not is_finite_real(value) or value <= 0.0:
         raise ValueError(
             f"{owner}.{name} must be a positive finite number, got {value!r}"
         )

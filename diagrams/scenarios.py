@@ -42,7 +42,6 @@ Example (``trajectory`` segments are the ``core.trajectories`` segments):
 import dataclasses
 import difflib
 import functools
-import math
 import numbers
 import re
 import typing
@@ -63,6 +62,7 @@ from singularity_osc.core.trajectories import (
     Sinusoid,
     TaskTrajectory,
 )
+from singularity_osc.core.validation import is_finite_real
 from singularity_osc.diagrams.controller import ControllerParams
 from singularity_osc.models import get_robot_spec, robot_names
 
@@ -255,11 +255,7 @@ def _check_raw(raw) -> None:
 
 
 def _finite_number(name: str, value) -> float:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, numbers.Real)
-        or not math.isfinite(value)
-    ):
+    if not is_finite_real(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     return float(value)
 

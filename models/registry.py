@@ -108,15 +108,16 @@ def _as_tool_transform(tool_offset) -> RigidTransform:
         return RigidTransform()
     if isinstance(tool_offset, RigidTransform):
         return tool_offset
+    message = (
+        f"tool_offset must be a RigidTransform or 3 finite numbers [m] "
+        f"(x, y, z in the flange frame), got {tool_offset!r}"
+    )
     try:
         p = np.asarray(tool_offset, dtype=float)
     except (TypeError, ValueError):
-        p = np.full(1, np.nan)
+        raise ValueError(message) from None
     if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise ValueError(
-            f"tool_offset must be a RigidTransform or 3 finite numbers [m] "
-            f"(x, y, z in the flange frame), got {tool_offset!r}"
-        )
+        raise ValueError(message)
     return RigidTransform(p)
 
 

@@ -36,8 +36,12 @@ LOG_KEYS = (
     "q",
     "v",
     "torque",
-    "torque_unsaturated",
+    "torque_command",
+    "osc_torque",
     "torque_saturated",
+    "rate_limited",
+    "joint_limit_active",
+    "position_limit_active",
     "task_pose",
     "desired_pose",
     "singular_values",
@@ -46,6 +50,7 @@ LOG_KEYS = (
     "in_neighbourhood",
     "type1_active",
     "type2_active",
+    "exit_count",
     "exit_mode",
     "task_command",
     "position_error",
@@ -57,16 +62,21 @@ LOG_KEYS = (
 # baseline's classifier outputs come from a diagnostics classifier.
 _LOGGED_COMMON = (
     "actuation",
-    "unsaturated_actuation",
+    "torque_command",
+    "osc_torque",
     "torque_saturated",
+    "rate_limited",
+    "joint_limit_active",
+    "position_limit_active",
     "singular_values",
     "lambda_per_direction",
     "task_command",
+    "exit_count",
     "in_neighbourhood",
     "singular_types",
     "singular_directions",
 )
-_LOGGED_PAPER = ("type1_active", "type2_active", "exit_state")
+_LOGGED_PAPER = ("type1_active", "type2_active")
 
 
 def logged_signals(variant: str) -> tuple[str, ...]:
@@ -204,18 +214,23 @@ def collect_log(loop: ClosedLoop, context: Context) -> dict[str, np.ndarray]:
     types = data("singular_types")
     zeros = np.zeros(len(t))
     if "type1_active" in loop.loggers:
-        type1 = np.any(data("type1_active") > 0.5, axis=1)
-        type2 = np.any(data("type2_active") > 0.5, axis=1)
-        exit_mode = data("exit_state")[:, 0]
+        # A strategy is active where it has a part in some direction's command.
+        type1 = np.any(data("type1_active") > 0.0, axis=1)
+        type2 = np.any(data("type2_active") > 0.0, axis=1)
     else:
-        type1, type2, exit_mode = zeros > 0, zeros > 0, zeros
+        type1, type2 = zeros > 0, zeros > 0
+    exit_count = data("exit_count")[:, 0]
     return {
         "time": t,
         "q": q,
         "v": v,
         "torque": data("actuation"),
-        "torque_unsaturated": data("unsaturated_actuation"),
+        "torque_command": data("torque_command"),
+        "osc_torque": data("osc_torque"),
         "torque_saturated": data("torque_saturated")[:, 0],
+        "rate_limited": data("rate_limited"),
+        "joint_limit_active": data("joint_limit_active"),
+        "position_limit_active": data("position_limit_active"),
         "task_pose": _pose_rows(task_poses),
         "desired_pose": _pose_rows(desired_poses),
         "singular_values": data("singular_values"),
@@ -224,7 +239,8 @@ def collect_log(loop: ClosedLoop, context: Context) -> dict[str, np.ndarray]:
         "in_neighbourhood": data("in_neighbourhood")[:, 0],
         "type1_active": type1,
         "type2_active": type2,
-        "exit_mode": exit_mode,
+        "exit_count": exit_count,
+        "exit_mode": (exit_count > 0).astype(float),
         "task_command": data("task_command"),
         "position_error": np.linalg.norm(e[:, :3], axis=1),
         "orientation_error": np.linalg.norm(e[:, 3:], axis=1),

@@ -7,11 +7,19 @@ warm starts) and returns the singular directions with their types.
 
 Decisions (each tested in ``tests/test_classification.py``):
 
-- Neighbourhood: direction i (a left singular vector ``u_i``) is singular when
-  ``lambda_i = u_i^T Lambda^-1 u_i <= lambda_min`` (reading notes section 1).
-  A direction that overlaps last tick's singular subspace (squared projection
-  above 1/2) stays singular until ``lambda_i > lambda_min (1 + hysteresis)``,
-  so that the set does not chatter at the border.
+- Neighbourhood (the paper's test, ``D(q) = {q | lambda(Lambda^-1) <=
+  lambda_min}``, reading notes section 1): m = the number of eigenvalues of
+  ``Lambda^-1`` at or below ``lambda_min``; the m smallest singular
+  directions (u_i, v_i) are the singular ones, and each carries the matching
+  eigenvalue (the k-th smallest singular value gets the k-th smallest
+  eigenvalue) as its ``lam``, the lambda_i of eq. (17) and of the blends. A
+  direction that was singular last tick stays so until its eigenvalue exceeds
+  ``lambda_min (1 + hysteresis)`` (m never drops below last tick's count while
+  that many eigenvalues are within the widened threshold), so that the set
+  and its labels do not chatter at the border; the torque law blends to the
+  full-task law there anyway (``core.osc``), so this band costs nothing.
+  (An earlier version tested the Rayleigh quotient ``u_i^T Lambda^-1 u_i``,
+  which is never below the smallest eigenvalue and fired late or never.)
 - Type: ``d_s = u_s^T (v_s^T H v_s)`` (eq. 7); Type 2 when ``|d_s| <= d_min``,
   with a band around ``d_min`` (``type_hysteresis``) inside which a direction
   keeps last tick's type.
@@ -75,27 +83,49 @@ class ClassifierParams:
     """Thresholds of the classifier (validated on construction).
 
     Attributes:
-        lambda_min: neighbourhood threshold on ``lambda_i`` (units of
-            ``Lambda^-1``: 1/kg along translations, 1/(kg m^2) along
-            rotations, mixed in between). 0.01 puts the Panda's outstretched
-            border at sigma_6 ~ 0.025 and the PUMA's elbow border at
-            sigma_6 ~ 0.08 (``singularity-osc inspect``).
+        lambda_min: neighbourhood threshold on the eigenvalues of
+            ``Lambda^-1`` (units of ``Lambda^-1``: 1/kg along translations,
+            1/(kg m^2) along rotations, mixed in between). It scales with the
+            inverse of the robot's effective mass, so each robot has its own
+            (``RobotSpec.lambda_min``; ``diagrams.controller`` uses it); the
+            0.01 here is only the default of a bare ``ClassifierParams``.
         d_min: Type 2 when ``|d_s| <= d_min`` (d_s mixes metres and radians,
             reading notes section 2: measured |d_s| 0.05-0.13 for the Type 1
             and < 1e-8 for the Type 2 families of both robots).
         hysteresis: relative margin on ``lambda_min`` for leaving.
         type_hysteresis: relative band around ``d_min`` inside which a
-            direction keeps last tick's type (0.5: a Type 2 direction turns
-            Type 1 above 1.5 d_min, a Type 1 turns Type 2 below 0.5 d_min).
-            Near the PUMA wrist lock |d_s| grows as ~0.48 |q5|, so without a
-            band the type of a direction that drifts near d_min flips tick to
-            tick, and with it the strategy and the torque.
+            direction keeps last tick's type label (0.5: a Type 2 direction
+            turns Type 1 above 1.5 d_min, a Type 1 turns Type 2 below 0.5
+            d_min). Near the PUMA wrist lock |d_s| grows as ~0.48 |q5|, so
+            without a band the label of a direction that drifts near d_min
+            flips tick to tick. (The torque law does not switch on the label:
+            it blends the two strategies by ``type1_share``.)
+        type_blend_band, type_blend_beta: a direction's value is the Type 2
+            strategy's for ``|d_s| <= d_min (1 - band)``, the Type 1
+            strategy's for ``|d_s| >= d_min (1 + band)``, blended by
+            ``w_beta`` in between (``core.classification_blend.type1_share``).
         degeneracy_gap: singular values closer than ``degeneracy_gap *
-            sigma_1`` are degenerate (0.01: near the PUMA's double zero the
-            two small singular values stay within it while the SVD's pairing
-            of their vectors is still unreliable).
+            sigma_1`` are degenerate (clustered); ``wide_degeneracy_gap`` is
+            the gap of the second classification that a blend passes to
+            while a cluster forms or splits (``core.classification_blend``).
+            0.005 and 0.01: narrower (5e-4 and 1e-3) fixed the Panda's
+            axes-1-3-7 starts but made the PUMA's near-double singularity
+            worse (134 ticks over the rate limit instead of 41).
         zero_tolerance: singular values below ``zero_tolerance * sigma_1``
-            are zero (J no longer pairs u and v).
+            are zero (J no longer pairs u and v); ``wide_zero_tolerance`` as
+            ``wide_degeneracy_gap``.
+        blend_classifications: classify with the four corners (narrow |
+            wide gap) x (narrow | wide zero tolerance) where a cluster may
+            form or split, and blend their laws; False: one classification
+            (the narrow corner), which steps the torque when a cluster forms
+            (measured: 12.8 N m in one tick on the Panda, 75 N m on the
+            PUMA's double singularity).
+        continuation: a two-direction cluster is always split by the Type 2
+            search followed from last tick's optimum (the types then follow
+            |d_s|, blended), so that the decomposition does not switch when
+            |d| crosses d_min (measured: 4.4 N m in one tick from an
+            axes-1-3-7 start); False: the search of ``core.degenerate`` with
+            warm starts kept only while below d_min.
         search: COBYLA settings of the degenerate search (bases of three or
             more; two are searched in closed form).
         warm_start_overlap: warm-start a search from last tick's direction
@@ -106,14 +136,40 @@ class ClassifierParams:
     d_min: float = 0.01
     hysteresis: float = 0.2
     type_hysteresis: float = 0.5
-    degeneracy_gap: float = 1e-2
+    type_blend_band: float = 0.5
+    type_blend_beta: float = 1.0
+    degeneracy_gap: float = 0.005
+    wide_degeneracy_gap: float = 0.01
     zero_tolerance: float = 1e-6
+    wide_zero_tolerance: float = 1e-3
+    blend_classifications: bool = True
+    continuation: bool = True
     search: SearchOptions = dataclasses.field(default_factory=SearchOptions)
     warm_start_overlap: float = 0.99
 
     def __post_init__(self):
-        for name in ("lambda_min", "d_min", "degeneracy_gap", "zero_tolerance"):
+        for name in (
+            "lambda_min",
+            "d_min",
+            "type_blend_beta",
+            "degeneracy_gap",
+            "wide_degeneracy_gap",
+            "zero_tolerance",
+            "wide_zero_tolerance",
+        ):
             require_positive("ClassifierParams", name, getattr(self, name))
+        if not 0 < self.type_blend_band < 1:
+            raise ValueError(
+                "ClassifierParams.type_blend_band must be in (0, 1), got "
+                f"{self.type_blend_band!r}"
+            )
+        if self.wide_degeneracy_gap < self.degeneracy_gap or (
+            self.wide_zero_tolerance < self.zero_tolerance
+        ):
+            raise ValueError(
+                "ClassifierParams: wide_degeneracy_gap and wide_zero_tolerance "
+                "must be at least degeneracy_gap and zero_tolerance"
+            )
         if not (np.isfinite(self.hysteresis) and self.hysteresis >= 0):
             raise ValueError(
                 f"ClassifierParams.hysteresis must be >= 0, got {self.hysteresis!r}"
@@ -133,20 +189,40 @@ class ClassifierParams:
         self.search.__post_init__()  # its fields may have been set one by one
 
 
+def neighbourhood_eigenvalues(Lambda_inv: np.ndarray) -> np.ndarray:
+    """The eigenvalues of ``Lambda^-1`` (6), ascending, clipped at 0."""
+    return np.maximum(np.linalg.eigvalsh(Lambda_inv), 0.0)
+
+
 def singular_mask(
-    lambda_dir: np.ndarray,
-    U: np.ndarray,
+    eigenvalues: np.ndarray,
     params: ClassifierParams,
     previous: Sequence[SingularDirection] = (),
 ) -> np.ndarray:
-    """Which SVD directions are singular: ``lambda_i <= lambda_min``, with the
-    hysteresis of the module docstring."""
-    threshold = np.full(len(lambda_dir), params.lambda_min)
+    """Which SVD directions (columns of U, sigma decreasing) are singular.
+
+    The paper's test: m = #{eigenvalues of Lambda^-1 <= lambda_min}; the m
+    smallest singular directions are singular. With last tick's count m'
+    (``len(previous)``), m is at least ``min(m', #{eig <= lambda_min (1 +
+    hysteresis)})``.
+    """
+    k = len(eigenvalues)
+    m = int(np.count_nonzero(eigenvalues <= params.lambda_min))
     if previous:
-        U_prev = np.column_stack([d.u for d in previous])
-        overlap = np.sum((U_prev.T @ U) ** 2, axis=0)
-        threshold[overlap > 0.5] *= 1.0 + params.hysteresis
-    return lambda_dir <= threshold
+        wide = int(
+            np.count_nonzero(eigenvalues <= params.lambda_min * (1 + params.hysteresis))
+        )
+        m = max(m, min(len(previous), wide))
+    mask = np.zeros(k, dtype=bool)
+    if m:
+        mask[k - m :] = True
+    return mask
+
+
+def eigenvalue_of_index(eigenvalues: np.ndarray, index: int) -> float:
+    """The eigenvalue matched to SVD column ``index`` (sigma decreasing):
+    the k-th smallest singular value gets the k-th smallest eigenvalue."""
+    return float(eigenvalues[len(eigenvalues) - 1 - index])
 
 
 def group_singular_values(
@@ -167,14 +243,14 @@ def group_singular_values(
     scale = max(float(sigma[0]), _TINY)
     indices = sorted((int(i) for i in np.flatnonzero(mask)), key=lambda i: sigma[i])
     clusters: list[list[int]] = []
+    zero = params.zero_tolerance * scale
     for i in indices:
-        if clusters and sigma[i] - sigma[clusters[-1][-1]] <= (
-            params.degeneracy_gap * scale
+        if clusters and (
+            sigma[i] - sigma[clusters[-1][-1]] <= params.degeneracy_gap * scale
         ):
             clusters[-1].append(i)
         else:
             clusters.append([i])
-    zero = params.zero_tolerance * scale
     return [(sorted(c, key=lambda i: -sigma[i]), sigma[c[0]] <= zero) for c in clusters]
 
 
@@ -187,6 +263,7 @@ class _Found:
     v: np.ndarray
     degenerate: bool
     unpaired: bool  # from a cluster search: u from the virtual displacement
+    eig: float = 0.0  # the matched eigenvalue of Lambda^-1
 
 
 def contract_task(u: np.ndarray, H: np.ndarray) -> np.ndarray:
@@ -261,6 +338,8 @@ def _classify_cluster(
         u, v = U_0[:, 0], V_0[:, 0]
         d = float(v @ contract_task(u, H) @ v)
         return [_Found(_kind(d, params), u if d >= 0 else -u, v, False, True)]
+    if params.continuation and m == p == 2:
+        return _classify_pair_continued(H, U_0, V_0, params, hints)
     # From here on p >= 2: every direction found is degenerate.
     type2_v: list[np.ndarray] = []
     if p == m:
@@ -272,7 +351,7 @@ def _classify_cluster(
                 maximise=False,
                 options=params.search,
                 warm_start=_warm(V_0, hints.get(TYPE2, ()), params),
-                keep_warm=params.d_min,
+                keep_warm=None if params.continuation else params.d_min,
             )
             if np.linalg.norm(displacement(A, x)) > params.d_min:
                 break
@@ -289,7 +368,7 @@ def _classify_cluster(
             maximise=True,
             options=params.search,
             warm_start=_warm(V_0, hints.get(TYPE1, ()), params),
-            keep_warm=params.d_min,
+            keep_warm=None if params.continuation else params.d_min,
         )
         D = displacement(A, x)
         norm = np.linalg.norm(D)
@@ -306,6 +385,44 @@ def _classify_cluster(
     for k in range(remaining):
         found.append(_Found(TYPE2, U_left[:, k], type2_v[k], True, True))
     return found
+
+
+def _classify_pair_continued(
+    H: np.ndarray,
+    U_0: np.ndarray,
+    V_0: np.ndarray,
+    params: ClassifierParams,
+    hints: dict[int, list[np.ndarray]],
+) -> list[_Found]:
+    """A two-direction cluster split continuously (``continuation``).
+
+    Always the Type 2 search first (eq. 8), followed from last tick's
+    solution (the previous direction with the smaller |d_s|), its
+    complement second; u of the second from its virtual displacement, u of
+    the first the complement of that in span(U_0). This is the paper's
+    decomposition whenever the first is Type 2 and the second Type 1; it is
+    kept when |d| of the first crosses d_min (the types then follow |d_s|,
+    blended by the strategies), so the directions do not jump there.
+    """
+    A = displacement_forms(H, U_0, V_0)
+    warm = _warm(V_0, hints.get("pair", ()), params)
+    x1 = search(
+        A, maximise=False, options=params.search, warm_start=warm, keep_warm=None
+    )
+    x2 = complement(x1)[:, 0]
+    D2 = displacement(A, x2)
+    n2 = float(np.linalg.norm(D2))
+    if n2 > 1e-12:
+        u2 = U_0 @ (D2 / n2)
+    else:
+        u2 = U_0[:, 1]
+    u1 = U_0 @ complement(U_0.T @ u2)[:, 0]
+    v1, v2 = V_0 @ x1, V_0 @ x2
+    d1 = float(v1 @ contract_task(u1, H) @ v1)
+    return [
+        _Found(_kind(d1, params), u1, v1, True, True),
+        _Found(_kind(n2, params), u2, v2, True, True),
+    ]
 
 
 def _canonical_sign(x: np.ndarray) -> float:
@@ -385,13 +502,14 @@ def _finish(
         slot=slot,
         kind=f.kind,
         sigma=abs(sigma),
-        lam=max(0.0, float(u @ Lambda_inv @ u)),
+        lam=f.eig,
         d_s=float(v @ uH @ v),
         u=u,
         v=v,
         grad_sigma=v @ uH,
         degenerate=f.degenerate,
         at_zero=abs(sigma) <= zero,
+        lam_dir=max(0.0, float(u @ Lambda_inv @ u)),
     )
 
 
@@ -416,11 +534,12 @@ def classify(
         params: thresholds.
         previous: last tick's directions (empty at the first tick).
     """
-    mask = singular_mask(lambda_dir, U, params, previous)
+    eig = neighbourhood_eigenvalues(Lambda_inv)
+    mask = singular_mask(eig, params, previous)
     if not mask.any():
-        return Classification(sigma, lambda_dir, mask, (), params.lambda_min)
+        return Classification(sigma, lambda_dir, mask, (), params.lambda_min, eig)
     return _classify_singular(
-        mask, J, H, U, sigma, V, Lambda_inv, lambda_dir, params, previous
+        mask, J, H, U, sigma, V, Lambda_inv, lambda_dir, params, previous, eig
     )
 
 
@@ -435,28 +554,38 @@ def _classify_singular(
     lambda_dir: np.ndarray,
     params: ClassifierParams,
     previous: Sequence[SingularDirection],
+    eig: np.ndarray,
 ) -> Classification:
     """``classify`` once ``singular_mask`` has found a singular direction."""
-    hints: dict[int, list[np.ndarray]] = {TYPE1: [], TYPE2: []}
+    hints: dict = {TYPE1: [], TYPE2: []}
     for d in previous:
         hints[d.kind].append(d.v)
+    # For a continued pair: last tick's directions, smaller |d_s| first.
+    hints["pair"] = [d.v for d in sorted(previous, key=lambda d: abs(d.d_s))][:1]
     null = list(range(NUM_TASK_DIRECTIONS, V.shape[1]))  # ker J of a redundant arm
     found: list[_Found] = []
     for cluster, has_zero in group_singular_values(sigma, mask, params):
         if has_zero:
-            found += _classify_cluster(
+            new = _classify_cluster(
                 H, U[:, cluster], V[:, cluster + null], params, hints
             )
         elif len(cluster) == 1:
             i = cluster[0]
             u, v = U[:, i], V[:, i]
             d = float(v @ contract_task(u, H) @ v)
-            found.append(_Found(_kind(d, params), u, v, False, False))
+            new = [_Found(_kind(d, params), u, v, False, False)]
         else:
             # Equal non-zero singular values: the same search, without the
             # kernel columns (core.degenerate explains why not the paired
             # form of eq. 8).
-            found += _classify_cluster(H, U[:, cluster], V[:, cluster], params, hints)
+            new = _classify_cluster(H, U[:, cluster], V[:, cluster], params, hints)
+        # The cluster's eigenvalues, ascending, go to its directions in the
+        # order of their inverse inertia u^T Lambda^-1 u.
+        cluster_eigs = sorted(eigenvalue_of_index(eig, i) for i in cluster)
+        order = sorted(range(len(new)), key=lambda k: new[k].u @ Lambda_inv @ new[k].u)
+        for rank, k in enumerate(order):
+            new[k].eig = cluster_eigs[min(rank, len(cluster_eigs) - 1)]
+        found += new
     zero = params.zero_tolerance * max(float(sigma[0]), _TINY)
     directions = []
     for f, prev, slot in _assign_slots(found, previous):
@@ -464,7 +593,9 @@ def _classify_singular(
             f.kind = _kind_with_hysteresis(f, prev, H, params)
         directions.append(_finish(f, prev, slot, J, H, Lambda_inv, zero))
     directions.sort(key=lambda d: d.slot)
-    return Classification(sigma, lambda_dir, mask, tuple(directions), params.lambda_min)
+    return Classification(
+        sigma, lambda_dir, mask, tuple(directions), params.lambda_min, eig
+    )
 
 
 def classify_quantities(
@@ -476,9 +607,10 @@ def classify_quantities(
     ``RobotQuantities`` computes on first use, so a regular tick does not pay
     for the Hessian.
     """
-    mask = singular_mask(rq.lambda_dir, rq.U, params, previous)
+    eig = rq.eigenvalues
+    mask = singular_mask(eig, params, previous)
     if not mask.any():
-        return Classification(rq.sigma, rq.lambda_dir, mask, (), params.lambda_min)
+        return Classification(rq.sigma, rq.lambda_dir, mask, (), params.lambda_min, eig)
     return _classify_singular(
         mask,
         rq.J,
@@ -490,4 +622,5 @@ def classify_quantities(
         rq.lambda_dir,
         params,
         previous,
+        eig,
     )

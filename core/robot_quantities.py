@@ -52,7 +52,11 @@ class RobotQuantities:
             null space of J).
         Lambda_inv: inverse task inertia ``J A^-1 J^T`` (6 x 6).
         lambda_dir: ``lambda_i = sigma_i^2 v_i^T A^-1 v_i`` (6), the inverse
-            inertia along ``u_i``.
+            inertia along ``u_i`` (a Rayleigh quotient of ``Lambda^-1``: a
+            diagnostic, never below the smallest eigenvalue).
+        eigenvalues: the eigenvalues of ``Lambda^-1`` (6), ascending,
+            clipped at 0: what the neighbourhood test compares with
+            ``lambda_min`` (paper section 2.1).
     """
 
     q: np.ndarray
@@ -98,6 +102,10 @@ class RobotQuantities:
     @functools.cached_property
     def lambda_dir(self) -> np.ndarray:
         return lambda_per_direction(self.sigma, self.V, self.A_inv)
+
+    @functools.cached_property
+    def eigenvalues(self) -> np.ndarray:
+        return np.maximum(np.linalg.eigvalsh(self.Lambda_inv), 0.0)
 
 
 @functools.lru_cache(maxsize=8)

@@ -44,20 +44,38 @@ class Type1Params:
             singularity (where both signs of grad sigma retract the task): the
             sign of the joint-velocity component on the joint with the largest
             |d sigma / d q_k|. For the PUMA and Panda elbows this is the elbow
-            joint (q3 / q4), so it picks elbow up or elbow down.
+            joint (q3 / q4), so it picks elbow up or elbow down. 0: the side
+            with the more joint-limit headroom along +-grad sigma
+            (``crossing_headroom``; needs q and the limits), so that leaving
+            an exact singularity does not drive a joint into its limit
+            (measured: a Panda start at the outstretched singularity, q4 =
+            -0.467, left toward q4 -> 0 and stopped 0.05 rad before the q4
+            limit, 11 mm from a reachable goal).
         virtual_step: [rad] size of the virtual displacement along
             +-grad sigma that tells, at the singularity, which way the task
             moves away from it.
+        zero_band: [same unit as sigma] below this singular value the
+            at-singularity branch (eq. 18's text) is blended in
+            (``blended_type1_task``), fully at sigma = 0, instead of switched
+            at the classifier's zero tolerance (measured: a 22.5 N m step in
+            one tick when it switched).
+        beta_zero: blend coefficient of that band (eq. 17's w_beta).
+
+    ``v_max`` is 1.0 rad/s: at 0.5 the retraction of panda_type1 lagged its
+    returning goal by 0.26 m (the strategy sets how fast the arm leaves the
+    boundary). ``crossing_side`` is 0 by default (joint-limit headroom).
     """
 
-    v_max: float = 0.5
+    v_max: float = 1.0
     f_max: float = 2.0
     beta_lambda: float = 3.0
     beta_force: float = 3.0
     beta_alignment: float = 3.0
     kv: float = 20.0
-    crossing_side: int = 1
+    crossing_side: int = 0
     virtual_step: float = 1e-2
+    zero_band: float = 1e-3
+    beta_zero: float = 1.0
 
     def __post_init__(self):
         for name in (
@@ -68,11 +86,13 @@ class Type1Params:
             "beta_alignment",
             "kv",
             "virtual_step",
+            "zero_band",
+            "beta_zero",
         ):
             require_positive("Type1Params", name, getattr(self, name))
-        if self.crossing_side not in (1, -1):
+        if self.crossing_side not in (1, -1, 0):
             raise ValueError(
-                "Type1Params.crossing_side must be +1 or -1, got "
+                "Type1Params.crossing_side must be +1, -1 or 0, got "
                 f"{self.crossing_side!r}"
             )
 
@@ -85,15 +105,23 @@ class Type2Params:
         v_max: [rad/s] joint speed at full blend.
         beta: blending coefficient beta(4) of eq. (19).
         kv: [1/s] joint velocity gain K_v of eq. (13).
+        alignment_floor: [m/s^2] the alignment of eq. (19) is
+            ``u_s^T F* / max(|F*|, alignment_floor)``: without a floor it is
+            0 / 0 as F* vanishes and jumps between 0 and 1 with the
+            direction of a vanishing command (and the desired speed with
+            it); with it the speed goes to 0 with the command.
     """
 
     v_max: float = 0.5
     beta: float = 3.0
     kv: float = 20.0
+    alignment_floor: float = 1.0
 
     def __post_init__(self):
         for name in ("v_max", "beta", "kv"):
             require_positive("Type2Params", name, getattr(self, name))
+        if not (math.isfinite(self.alignment_floor) and self.alignment_floor >= 0):
+            raise ValueError("Type2Params.alignment_floor must be finite and >= 0")
 
 
 @dataclasses.dataclass(eq=False)
@@ -110,6 +138,9 @@ class SjsTask:
         c: the alignment c_i of eq. (16) (Type 1), or ``u_s^T F* / |F*|``
             (Type 2).
         toward: Type 1 only: the task drives toward the singularity.
+        side: Type 2 only: the side (+-1) of the rotation.
+        rotation: Type 2 only: the unit rotation direction
+            (``rotation_direction``).
     """
 
     slot: int
@@ -120,6 +151,8 @@ class SjsTask:
     eta: float
     c: float
     toward: bool = False
+    side: float = 0.0
+    rotation: np.ndarray | None = None
 
 
 def induced_acceleration_direction(
@@ -137,6 +170,24 @@ def induced_acceleration_direction(
     return a / norm if direction.u @ F_star >= 0 else -a / norm
 
 
+def crossing_headroom(
+    g_hat: np.ndarray, q: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray
+) -> float:
+    """+1 or -1: the sign s for which a motion along ``s g_hat`` can go
+    farther before a joint reaches a limit (the smallest ``distance_j /
+    |g_j|`` over the joints that move toward a limit)."""
+    best, side = -1.0, 1.0
+    for s in (1.0, -1.0):
+        g = s * g_hat
+        room = np.where(g > 0, q_upper - q, q - q_lower)
+        with np.errstate(divide="ignore"):
+            reach = np.where(np.abs(g) > 1e-9, room / np.abs(g), np.inf)
+        r = float(np.min(reach))
+        if r > best:
+            best, side = r, s
+    return side
+
+
 def type1_task(
     direction: SingularDirection,
     *,
@@ -147,6 +198,9 @@ def type1_task(
     H: np.ndarray,
     lambda_min: float,
     params: Type1Params,
+    q: np.ndarray | None = None,
+    q_lower: np.ndarray | None = None,
+    q_upper: np.ndarray | None = None,
 ) -> SjsTask:
     """Eqs. (15)-(18) for one Type 1 direction.
 
@@ -184,8 +238,16 @@ def type1_task(
             eta = 0.0  # eq. (17): w(lambda / lambda_min) = w(0) = 0
             qd_desired = np.zeros_like(qd)
         else:
-            k = int(np.argmax(np.abs(g_hat)))
-            sign = params.crossing_side * (1.0 if g_hat[k] >= 0 else -1.0)
+            if params.crossing_side == 0:
+                if q is None or q_lower is None or q_upper is None:
+                    raise ValueError(
+                        "type1_task: Type1Params.crossing_side = 0 needs q, "
+                        "q_lower and q_upper"
+                    )
+                sign = crossing_headroom(g_hat, q, q_lower, q_upper)
+            else:
+                k = int(np.argmax(np.abs(g_hat)))
+                sign = params.crossing_side * (1.0 if g_hat[k] >= 0 else -1.0)
             eta = float(force)
             qd_desired = (params.v_max * eta * sign) * g_hat
     else:
@@ -208,30 +270,39 @@ def type2_task(
     *,
     F_star: np.ndarray,
     qd: np.ndarray,
-    A_inv: np.ndarray,
-    N_ns: np.ndarray,
+    rotation: np.ndarray,
     side: float,
     params: Type2Params,
 ) -> SjsTask:
     """Eq. (19) for one Type 2 direction.
 
-    ``qd_d = v_max w_beta4(|u_s^T F* / |F*||) side * a``, where ``a`` is the
-    unit ``A^-1 N_ns^T v_s`` (the induced-acceleration direction of eq. 16
-    without its sign) and ``side`` (+-1) the sign the strategy committed to:
-    the caller remembers it, so that the rotation does not reverse whenever
-    F*_s changes sign (reading notes section 4).
+    ``qd_d = v_max w_beta4(|c|) side * a``, where ``a`` (``rotation``) is
+    the unit ``A^-1 N_ns^T v_s`` (``rotation_direction``: the
+    induced-acceleration direction of eq. 16 without its sign), ``c = u_s^T
+    F* / max(|F*|, alignment_floor)`` and ``side`` (+-1) the sign the
+    strategy committed to (``type2_side``), so that the rotation does not
+    reverse whenever F*_s changes sign (reading notes section 4).
     """
-    a = A_inv @ (N_ns.T @ direction.v)
-    norm = math.sqrt(a @ a)
     F_norm = math.sqrt(F_star @ F_star)
-    c = float(direction.u @ F_star) / F_norm if F_norm > _TINY else 0.0
-    if norm < _TINY:
+    scale = max(F_norm, params.alignment_floor)
+    c = float(direction.u @ F_star) / scale if scale > _TINY else 0.0
+    if not np.any(rotation):
         eta, qd_desired = 0.0, np.zeros_like(qd)
     else:
         eta = float(blend(abs(c), params.beta))
-        qd_desired = (params.v_max * eta * side / norm) * a
+        qd_desired = (params.v_max * eta * side) * rotation
     gamma = float(direction.v @ (-params.kv * (qd - qd_desired)))
-    return SjsTask(direction.slot, 2, direction.v, qd_desired, gamma, eta, c)
+    return SjsTask(
+        direction.slot,
+        2,
+        direction.v,
+        qd_desired,
+        gamma,
+        eta,
+        c,
+        side=side,
+        rotation=rotation,
+    )
 
 
 def initial_type2_side(direction: SingularDirection, F_star: np.ndarray) -> float:
@@ -239,3 +310,88 @@ def initial_type2_side(direction: SingularDirection, F_star: np.ndarray) -> floa
     acceleration (eq. 19's text), i.e. ``sign(F*_s)`` relative to the
     (aligned) ``A^-1 N_ns^T v_s``; +1 when F*_s is 0."""
     return 1.0 if float(direction.u @ F_star) >= 0 else -1.0
+
+
+# --- continuity of each direction's value (reading notes section 5b) ---------
+
+# A Type 2 rotation keeps last tick's side when its unit rotation direction
+# overlaps last tick's (summed) rotation by more than this fraction of it.
+SIDE_MEMORY_OVERLAP = 0.2
+
+
+def blended_type1_task(direction: SingularDirection, *, params: Type1Params, **kw):
+    """``type1_task`` with its at-singularity branch blended in by sigma.
+
+    value = ``w_z normal + (1 - w_z) at_singularity``, ``w_z =
+    w_beta(sigma / zero_band)``: both branches agree away from the
+    singularity in the toward case (eq. 17's lambda term is 0 at it); the
+    blend removes the step of the away speed (eq. 18's alignment term) and of
+    the toward / away decision when sigma crosses the zero tolerance. ``kw``
+    are ``type1_task``'s other arguments.
+    """
+    w_z = float(blend(direction.sigma / params.zero_band, params.beta_zero))
+    normal = type1_task(
+        dataclasses.replace(direction, at_zero=False), params=params, **kw
+    )
+    if w_z >= 1.0:
+        return normal
+    at_zero = type1_task(
+        dataclasses.replace(direction, at_zero=True), params=params, **kw
+    )
+    return SjsTask(
+        direction.slot,
+        1,
+        direction.v,
+        w_z * normal.qd_desired + (1 - w_z) * at_zero.qd_desired,
+        w_z * normal.gamma + (1 - w_z) * at_zero.gamma,
+        w_z * normal.eta + (1 - w_z) * at_zero.eta,
+        normal.c,
+        normal.toward if w_z >= 0.5 else at_zero.toward,
+    )
+
+
+def rotation_direction(
+    direction: SingularDirection, A_inv: np.ndarray, N_ns: np.ndarray
+) -> np.ndarray:
+    """The unit ``A^-1 N_ns^T v_s`` (n) a Type 2 rotation moves along (eq.
+    19, without its side); zeros when it vanishes."""
+    a = A_inv @ (N_ns.T @ direction.v)
+    norm = math.sqrt(a @ a)
+    return a / norm if norm > _TINY else np.zeros_like(a)
+
+
+def type2_side(
+    direction: SingularDirection,
+    F_star: np.ndarray,
+    rotation: np.ndarray,
+    previous_rotation: np.ndarray,
+) -> float:
+    """The side (+-1) of a Type 2 rotation (eq. 19's text: the rotation must
+    not reverse whenever F*_s changes sign).
+
+    The side that continues last tick's rotation: ``previous_rotation`` is
+    the sum, over last tick's Type 2 directions, of side x
+    ``rotation_direction`` (weighted by their shares). When it says nothing
+    about this direction (overlap at most ``SIDE_MEMORY_OVERLAP`` of its
+    norm), the side of the induced acceleration, ``initial_type2_side``:
+    side x w(|c|) of eq. (19) is then an odd, continuous function of c. A
+    memory per slot does not work here: slots differ between the blended
+    classifications of a degenerate cluster (measured: 1.3-4.4 N m steps).
+    """
+    ref = float(previous_rotation @ previous_rotation)
+    dot = float(rotation @ previous_rotation)
+    if ref > 1e-12 and abs(dot) > SIDE_MEMORY_OVERLAP * math.sqrt(ref):
+        return 1.0 if dot >= 0 else -1.0
+    return initial_type2_side(direction, F_star)
+
+
+def strategy_gamma(type1_share: float, type1, type2) -> float:
+    """A direction's strategy value: ``s gamma_T1 + (1 - s) gamma_T2`` with
+    the Type 1 share s (``core.classification_blend.type1_share``), a Type 2
+    -> Type 1 relabel blended instead of switched. ``type1`` / ``type2``
+    are the ``SjsTask`` of each strategy (None where its share is 0)."""
+    if type1 is None:
+        return type2.gamma
+    if type2 is None:
+        return type1.gamma
+    return type1_share * type1.gamma + (1.0 - type1_share) * type2.gamma

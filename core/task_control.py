@@ -1,13 +1,16 @@
-"""Unit-mass task control laws: the normal PD law and the exit transition.
+"""Unit-mass task control laws: the normal law and the exit transition.
 
 Every 6-vector is ``[v; w]`` (or ``[a; alpha]``) in world, translation first
 (``core.conventions``). The commands are unit-mass task accelerations ``F*``;
 the operational space torque law multiplies them by the task inertia.
 
-The exit transition (section 2.2.4) replaces the PD law after the robot leaves
-a singular neighbourhood: goal-position velocity-saturated control (Khatib
-1987) whose saturation speed starts at the exit speed and is ramped to a
-default by eq. (20), until the pose error is within tolerance.
+The normal law is the PD law with its catch-up speed bounded
+(``normal_task_command``). The exit transition (section 2.2.4) runs per task
+direction: when a direction leaves the singular set (its strategy weight
+drops below 1) its command becomes goal-position velocity-saturated control
+(Khatib 1987) whose saturation speed starts at the exit speed and is ramped
+to a default by eq. (20), until the error along it is within tolerance
+(``DirectionExit``, ``exit_task_command``).
 """
 
 # No ``from __future__ import annotations``: the parameter dataclasses are
@@ -15,13 +18,11 @@ default by eq. (20), until the pose error is within tolerance.
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Sequence
 
 import numpy as np
-from pydrake.common.containers import namedview
 from pydrake.math import RigidTransform
 
-from singularity_osc.core.conventions import CONTROL_PERIOD
 from singularity_osc.core.validation import require_positive_fields
 
 _TRANSLATION = slice(0, 3)
@@ -58,7 +59,8 @@ def pose_error(X_WT: RigidTransform, X_WD: RigidTransform) -> np.ndarray:
 
 @dataclasses.dataclass
 class TaskGains:
-    """Unit-mass PD gains of the task, one pair per 3-block.
+    """Unit-mass PD gains of the task, one pair per 3-block, and the bound on
+    the speed at which the task catches up with its goal.
 
     The defaults (kp = 100, kv = 20 = 2 sqrt(kp)) are critically damped with
     a 0.1 s time constant (double pole at -10 rad/s) for both blocks, the
@@ -71,6 +73,15 @@ class TaskGains:
         kv_translation: translational damping [1/s].
         kp_rotation: orientation stiffness [1/s^2] (on the rotation vector).
         kv_rotation: angular damping [1/s].
+        catch_up_translation: [m/s] the error term of the normal law asks
+            for at most this speed on top of the goal's own
+            (``normal_task_command``): an unreachable goal, or one the arm
+            could not follow, leaves 0.1-0.5 m of error, and ``kp |e|``
+            would ask for 10-50 m/s^2. With the default gains the law is the
+            plain PD law up to 40 mm of error. The same speed as the exit
+            transition's ``v_default_translation``.
+        catch_up_rotation: [rad/s] the same for the rotation block (PD up
+            to 0.1 rad).
 
     Raises:
         ValueError: a gain is not positive and finite (naming the field).
@@ -80,6 +91,8 @@ class TaskGains:
     kv_translation: float = 20.0
     kp_rotation: float = 100.0
     kv_rotation: float = 20.0
+    catch_up_translation: float = 0.2
+    catch_up_rotation: float = 0.5
 
     def __post_init__(self):
         require_positive_fields(self)
@@ -97,94 +110,49 @@ class TaskGains:
         return _read_only(np.repeat([self.kv_translation, self.kv_rotation], 3))
 
 
-def pd_task_command(
-    X_WT: RigidTransform,
+def normal_task_command(
+    error: np.ndarray,
     V_WT,
-    X_WD: RigidTransform,
     V_WD,
     A_WD,
     gains: TaskGains,
 ) -> np.ndarray:
-    """The normal task command ``F* = A_d + Kp e + Kv (V_d - V)`` (6).
+    """The normal task command F* (6): the PD law with a bounded catch-up
+    speed.
 
-    Args:
-        X_WT, V_WT: pose and velocity ``[v; w]`` of the task frame.
-        X_WD, V_WD, A_WD: desired pose, velocity ``[v; w]`` and acceleration
-            ``[a; alpha]``.
-        gains: per-block gains; e is ``pose_error(X_WT, X_WD)``.
-    """
-    V_WT = _task_vector("V_WT", V_WT)
-    V_WD = _task_vector("V_WD", V_WD)
-    A_WD = _task_vector("A_WD", A_WD)
-    return A_WD + gains.kp * pose_error(X_WT, X_WD) + gains.kv * (V_WD - V_WT)
-
-
-def _saturated_block(error, velocity, kp, kv, v_max, feedforward):
-    # Khatib 1987: the PD law rewritten as velocity tracking of xdot_d, with
-    # xdot_d scaled down to the speed limit; nu = 1 when xdot_d = 0.
-    xdot_d = feedforward + (kp / kv) * error
-    speed = math.sqrt(xdot_d @ xdot_d)
-    nu = 1.0 if speed <= v_max else v_max / speed
-    return -kv * (velocity - nu * xdot_d)
-
-
-def velocity_saturated_command(
-    error,
-    V_WT,
-    gains: TaskGains,
-    v_max_translation: float,
-    v_max_rotation: float,
-    V_WD=None,
-) -> np.ndarray:
-    """Goal-position velocity-saturated command (Khatib 1987), section 2.2.4 (6).
-
-    Per 3-block (translation, then rotation, each with its own limit):
-    ``xdot_d = V_d + (kp / kv) e``, ``nu = min(1, V_max / |xdot_d|)``,
-    ``F* = -kv (xdot - nu xdot_d)``. Far from the goal the block tracks the
-    goal direction at speed V_max; once ``|xdot_d| <= V_max`` it is the PD law
-    ``kp e + kv (V_d - xdot)``. With ``V_d = 0`` (the default) this is
-    Khatib's law toward a fixed goal; the feedforward ``V_d`` of a moving
-    goal removes the steady lag ``|V_d| kv / kp`` that would otherwise keep
-    the tracking error above any tolerance while the goal moves.
+    ``F* = A_d + kv (V_d + nu (kp / kv) e - V)`` per 3-block, with ``nu =
+    min(1, V_c / |(kp / kv) e|)`` (V_c: ``catch_up_translation`` /
+    ``catch_up_rotation``): the PD law ``A_d + kp e + kv (V_d - V)`` while
+    the error is small (``|e| <= V_c kv / kp``), Khatib's (1987) velocity
+    saturation applied to the error term only beyond it, so that a large
+    error asks for at most ``V_c`` on top of the goal's own velocity instead
+    of ``kp |e|``. Continuous in e.
 
     Args:
         error: ``pose_error(X_WT, X_WD)`` (6).
-        V_WT: task velocity ``[v; w]`` (6).
-        gains: the task gains.
-        v_max_translation: speed limit [m/s], >= 0.
-        v_max_rotation: angular speed limit [rad/s], >= 0.
-        V_WD: desired task velocity ``[v; w]`` (6) of the goal, or None (0).
-
-    Raises:
-        ValueError: a speed limit is negative or not finite, or a vector is
-            not a 6-vector.
+        V_WT: task-frame velocity ``[v; w]``.
+        V_WD, A_WD: desired velocity ``[v; w]`` and acceleration
+            ``[a; alpha]``.
+        gains: per-block gains.
     """
-    error = _task_vector("error", error)
+    e = _task_vector("error", error)
     V_WT = _task_vector("V_WT", V_WT)
-    V_WD = np.zeros(6) if V_WD is None else _task_vector("V_WD", V_WD)
-    for name, v_max in (
-        ("v_max_translation", v_max_translation),
-        ("v_max_rotation", v_max_rotation),
-    ):
-        if not (math.isfinite(v_max) and v_max >= 0.0):
-            raise ValueError(f"{name} must be finite and >= 0, got {v_max!r}")
+    V_WD = _task_vector("V_WD", V_WD)
+    A_WD = _task_vector("A_WD", A_WD)
     F = np.empty(6)
-    F[_TRANSLATION] = _saturated_block(
-        error[_TRANSLATION],
-        V_WT[_TRANSLATION],
-        gains.kp_translation,
-        gains.kv_translation,
-        v_max_translation,
-        V_WD[_TRANSLATION],
-    )
-    F[_ROTATION] = _saturated_block(
-        error[_ROTATION],
-        V_WT[_ROTATION],
-        gains.kp_rotation,
-        gains.kv_rotation,
-        v_max_rotation,
-        V_WD[_ROTATION],
-    )
+    for block, kp, kv, v_c in (
+        (
+            _TRANSLATION,
+            gains.kp_translation,
+            gains.kv_translation,
+            gains.catch_up_translation,
+        ),
+        (_ROTATION, gains.kp_rotation, gains.kv_rotation, gains.catch_up_rotation),
+    ):
+        catch = (kp / kv) * e[block]
+        speed = math.sqrt(catch @ catch)
+        nu = 1.0 if speed <= v_c else v_c / speed
+        F[block] = A_WD[block] + kv * (V_WD[block] + nu * catch - V_WT[block])
     return F
 
 
@@ -228,20 +196,21 @@ class ExitTransitionParams:
     """Parameters of the exit transition, section 2.2.4 and eq. (20).
 
     Attributes:
-        v_default_translation: V_def of the translation block [m/s].
-        v_default_rotation: V_def of the rotation block [rad/s].
-        ramp_rate_translation: ``Vdot_ramp`` of the translation block [m/s^2].
-        ramp_rate_rotation: ``Vdot_ramp`` of the rotation block [rad/s^2].
-        tolerance_translation: the transition ends when ``|e_p|`` is at most
-            this [m] ...
-        tolerance_rotation: ... and the rotation error angle at most this [rad].
-        control_period: Delta t of eq. (20), the discrete update period [s].
+        v_default_translation: V_def of a translation direction [m/s].
+        v_default_rotation: V_def of a rotation direction [rad/s].
+        ramp_rate_translation: ``Vdot_ramp`` of a translation direction
+            [m/s^2].
+        ramp_rate_rotation: ``Vdot_ramp`` of a rotation direction [rad/s^2].
+        tolerance_translation: a translation direction's transition ends
+            when its error is at most this [m] (with nu = 1: the command is
+            then the normal one) ...
+        tolerance_rotation: ... a rotation direction's, this [rad].
 
-    The defaults are moderate speeds for a Panda-sized workspace (the paper
-    gives no values): from rest the limits reach V_def in 0.4 s
-    (translation) and 0.5 s (rotation); the tolerances (5 mm, 0.02 rad)
-    bound the jump of the PD command on return to ``kp`` times them
-    (0.5 m/s^2 and 2 rad/s^2 with the default gains).
+    A direction that mixes translation and rotation (``u = [u_t; u_r]``)
+    takes ``|u_t|^2`` of the translation value plus ``|u_r|^2`` of the
+    rotation one. The defaults are moderate speeds for a Panda-sized
+    workspace (the paper gives no values): from rest the limits reach V_def
+    in 0.4 s (translation) and 0.5 s (rotation).
 
     Raises:
         ValueError: a parameter is not positive and finite (naming the field).
@@ -253,109 +222,167 @@ class ExitTransitionParams:
     ramp_rate_rotation: float = 1.0
     tolerance_translation: float = 0.005
     tolerance_rotation: float = 0.02
-    control_period: float = CONTROL_PERIOD
 
     def __post_init__(self):
         require_positive_fields(self)
 
 
-# The exit transition's discrete state; mode is MODE_NORMAL or MODE_EXIT.
-ExitTransitionState = namedview(
-    "ExitTransitionState",
-    ["mode", "v_max_translation", "v_max_rotation", "was_in_neighbourhood"],
-)
-MODE_NORMAL = 0.0
-MODE_EXIT = 1.0
-# Plain indices in the per-tick functions: namedview attribute access is slower.
-_MODE, _V_MAX, _WAS_INSIDE = 0, slice(1, 3), 3
+def direction_exit_command(
+    u: np.ndarray,
+    error: np.ndarray,
+    V_WT: np.ndarray,
+    V_WD: np.ndarray,
+    A_WD: np.ndarray,
+    gains: TaskGains,
+    v_max: float,
+) -> tuple[float, float]:
+    """Eq. (20)'s velocity-saturated goal command along one direction u.
+
+    Khatib 1987 along u, with the saturation on the catch-up term:
+    ``c = u^T (Kp / Kv) e``, ``nu = min(1, V_max / |c|)``,
+    ``F*_u = u^T A_d + kv_u (u^T V_d + nu c - u^T V)``. With nu = 1 it is
+    the PD law along u (no jump when the exit ends). The goal's own velocity
+    ``V_d`` is fed forward unsaturated: saturating it too (``xdot_d = V_d +
+    c``, as for a fixed goal) would cap the task's speed at V_max and leave a
+    moving goal that is faster than V_def out of reach (measured on
+    panda_type1's retraction: 0.26 m of lag at 0.3 m/s).
+
+    Returns:
+        (F*_u, nu)
+    """
+    catch = float(u @ ((gains.kp / gains.kv) * error))
+    kv_u = float(u @ (gains.kv * u))
+    speed = abs(catch)
+    nu = 1.0 if speed <= v_max else v_max / speed
+    return float(u @ A_WD) + kv_u * (float(u @ V_WD) + nu * catch - float(u @ V_WT)), nu
 
 
-def initial_exit_transition_state(params: ExitTransitionParams) -> np.ndarray:
-    """Normal mode, outside the neighbourhood, limits at their defaults (4)."""
-    state = ExitTransitionState(np.zeros(4))
-    state.mode = MODE_NORMAL
-    state.v_max_translation = params.v_default_translation
-    state.v_max_rotation = params.v_default_rotation
-    state.was_in_neighbourhood = 0.0
-    return state[:]
+@dataclasses.dataclass(frozen=True, eq=False)
+class DirectionExit:
+    """The exit transition of one task direction (section 2.2.4).
+
+    Attributes:
+        u: the direction (6), a column of the SVD's U followed from tick to
+            tick.
+        v_max: the saturation speed V_max of eq. (20).
+        v_default: V_def along u.
+        ramp: Vdot_ramp along u.
+        tolerance: the error along u below which, with nu = 1, it ends.
+    """
+
+    u: np.ndarray
+    v_max: float
+    v_default: float
+    ramp: float
+    tolerance: float
+
+    SIZE = 10  # packed: [u (6), v_max, v_default, ramp, tolerance]
+
+    def pack(self) -> np.ndarray:
+        return np.concatenate(
+            [self.u, [self.v_max, self.v_default, self.ramp, self.tolerance]]
+        )
+
+    @classmethod
+    def unpack(cls, x: np.ndarray) -> "DirectionExit":
+        return cls(x[:6].copy(), float(x[6]), float(x[7]), float(x[8]), float(x[9]))
 
 
-def within_tolerance(error, params: ExitTransitionParams) -> bool:
-    """``|e_p| <= tolerance_translation`` and ``|e_r| <= tolerance_rotation``."""
-    e_p, e_r = _task_vector("error", error).reshape(2, 3)
-    return bool(
-        math.sqrt(e_p @ e_p) <= params.tolerance_translation
-        and math.sqrt(e_r @ e_r) <= params.tolerance_rotation
+def start_direction_exit(
+    u: np.ndarray, V_relative: np.ndarray, params: ExitTransitionParams
+) -> "DirectionExit":
+    """A leaving direction's exit: V_max = its exit speed relative to the
+    goal, ``|u^T (V - V_d)|`` (``V_relative`` = V - V_d); V_def, the ramp
+    rate and the tolerance from the translation and rotation parameters,
+    weighted by u's translation / rotation parts."""
+    t = float(u[:3] @ u[:3])
+    r = 1.0 - t
+    return DirectionExit(
+        u=np.array(u, dtype=float),
+        v_max=abs(float(u @ V_relative)),
+        v_default=t * params.v_default_translation + r * params.v_default_rotation,
+        ramp=t * params.ramp_rate_translation + r * params.ramp_rate_rotation,
+        tolerance=t * params.tolerance_translation + r * params.tolerance_rotation,
     )
 
 
-def switch_exit_transition(
-    state,
-    in_neighbourhood: bool,
-    V_WT,
-    error: Callable[[], np.ndarray],
+# An exit follows the SVD column it overlaps most while |u . U_k| >= this;
+# below it the column has turned away and the exit is dropped.
+EXIT_FOLLOW_OVERLAP = 0.5
+# A rank's SVD column "has" an exit when |u . U_k| > this.
+EXIT_MATCH_OVERLAP = 0.9
+
+
+def update_direction_exits(
+    exits: Sequence[DirectionExit],
+    U: np.ndarray,
+    rank_weights: np.ndarray,
+    previous_rank_weights: np.ndarray,
+    V_relative: np.ndarray,
     params: ExitTransitionParams,
-) -> np.ndarray:
-    """The mode switches of the exit transition, section 2.2.4 (no ramp).
+) -> list[DirectionExit]:
+    """Which directions are in their exit transition at this tick.
 
-    - Inside the neighbourhood: normal mode (the singularity strategies own
-      the task there).
-    - Just left it (inside at the previous sample, outside now): exit mode,
-      with ``V_max = V_exit``, the current speeds ``|v|`` and ``|w|``.
-    - In exit mode with the pose error within both tolerances: back to normal
-      (also on the very sample of the exit).
-
-    Idempotent: switching twice with the same inputs changes nothing more, so
-    a system may apply it both in its state update and to its held state
-    when computing its output.
+    Exits are kept per eigenvalue rank and along the SVD's columns (rank k,
+    the k-th smallest eigenvalue, is column ``U[:, 5 - k]``), not along a
+    classification's directions, so that every classification of the tick
+    sees the same command. Each exit first follows the column it overlaps
+    most (dropped when that overlap is below ``EXIT_FOLLOW_OVERLAP``); then,
+    per singular rank k with weight w (``core.strategy_weights``): at w = 1
+    the strategy owns the direction and its exit is cancelled; a rank whose
+    weight was 1 last tick and is below 1 now starts an exit
+    (``start_direction_exit``).
 
     Args:
-        state: ``ExitTransitionState`` values (4).
-        in_neighbourhood: whether the robot is inside now.
-        V_WT: task velocity ``[v; w]`` (6) now.
-        error: returns ``pose_error(X_WT, X_WD)`` (6) now; called only in
-            exit mode (it costs a few microseconds).
-        params: the exit transition parameters.
-
-    Returns:
-        The switched state (4), a new array.
+        exits: last tick's exits (after their eq. (20) step).
+        U: the SVD's U (6 x 6), sigma decreasing.
+        rank_weights, previous_rank_weights: (6) this and last tick's rank
+            weights (NaN: not singular).
+        V_relative: ``V - V_d`` (6).
     """
-    x = np.array(state, dtype=float)
-    if in_neighbourhood:
-        x[_MODE] = MODE_NORMAL
-    elif x[_WAS_INSIDE] > 0.5:
-        V_WT = _task_vector("V_WT", V_WT)
-        x[_MODE] = MODE_EXIT
-        x[_V_MAX] = np.linalg.norm(V_WT.reshape(2, 3), axis=1)
-    if x[_MODE] > 0.5 and within_tolerance(error(), params):
-        x[_MODE] = MODE_NORMAL
-    x[_WAS_INSIDE] = 1.0 if in_neighbourhood else 0.0
-    return x
+    kept = []
+    for x in exits:
+        overlaps = np.abs(U.T @ x.u)
+        k = int(np.argmax(overlaps))
+        if overlaps[k] < EXIT_FOLLOW_OVERLAP:
+            continue
+        u = U[:, k] if float(U[:, k] @ x.u) >= 0 else -U[:, k]
+        kept.append(dataclasses.replace(x, u=u))
+    for k, w in enumerate(rank_weights):
+        if np.isnan(w):
+            continue
+        u_k = U[:, len(U) - 1 - k]
+        mine = [x for x in kept if abs(float(x.u @ u_k)) > EXIT_MATCH_OVERLAP]
+        if w >= 1.0:
+            kept = [x for x in kept if not any(x is y for y in mine)]
+        elif previous_rank_weights[k] >= 1.0 and not mine:
+            kept.append(start_direction_exit(u_k, V_relative, params))
+    return kept
 
 
-def update_exit_transition(
-    state,
-    in_neighbourhood: bool,
-    V_WT,
-    error: Callable[[], np.ndarray],
-    params: ExitTransitionParams,
-) -> np.ndarray:
-    """One control-period update of the exit transition's state (4).
-
-    A transition still under way (exit mode, outside now) first ramps
-    ``V_max`` toward V_def by eq. (20), with ``Delta t = control_period``;
-    then ``switch_exit_transition`` applies the mode switches. The arguments
-    are those of ``switch_exit_transition``.
-
-    Returns:
-        The next state (4), a new array.
+def exit_task_command(
+    F_star: np.ndarray,
+    exits: Sequence[DirectionExit],
+    error: np.ndarray,
+    V_WT: np.ndarray,
+    V_WD: np.ndarray,
+    A_WD: np.ndarray,
+    gains: TaskGains,
+    dt: float,
+) -> tuple[np.ndarray, list[DirectionExit]]:
+    """The task command with each exiting direction's part replaced by eq.
+    (20)'s command along it (``direction_exit_command``), and the exits of
+    the next tick: each stepped by eq. (20) (V_max toward V_def by at most
+    ``ramp dt``), those that end now (nu = 1 and the error along u within
+    tolerance: the command is then the normal one) removed.
     """
-    x = np.array(state, dtype=float)
-    if x[_MODE] > 0.5 and not in_neighbourhood:
-        x[_V_MAX] = ramp_max_velocity(
-            x[_V_MAX],
-            (params.v_default_translation, params.v_default_rotation),
-            (params.ramp_rate_translation, params.ramp_rate_rotation),
-            params.control_period,
-        )
-    return switch_exit_transition(x, in_neighbourhood, V_WT, error, params)
+    F = np.array(F_star, dtype=float)
+    remaining = []
+    for x in exits:
+        F_u, nu = direction_exit_command(x.u, error, V_WT, V_WD, A_WD, gains, x.v_max)
+        F = F + x.u * (F_u - float(x.u @ F))
+        if nu >= 1.0 and abs(float(x.u @ error)) <= x.tolerance:
+            continue
+        v_max = float(ramp_max_velocity(x.v_max, x.v_default, x.ramp, dt))
+        remaining.append(dataclasses.replace(x, v_max=v_max))
+    return F, remaining

@@ -49,8 +49,8 @@ STATE = "state"
 CLASSIFIER_OUTPUTS = (
     "in_neighbourhood",
     "singular_types",
+    "singular_weights",
     "singular_directions",
-    "lambda_per_direction",
 )
 DESIRED_INPUTS = ("desired_pose", "desired_velocity", "desired_acceleration")
 
@@ -202,6 +202,13 @@ def MakeClosedLoop(
         controller.GetOutputPort("actuation"),
         plant.get_actuation_input_port(robot.model_instance),
     )
+    if _has_input(controller, "applied_actuation"):
+        # The actuation of the plant's last step (its sampled output): the
+        # rate limiter's reference, as libfranka's last commanded torque.
+        builder.Connect(
+            plant.get_net_actuation_output_port(robot.model_instance),
+            controller.GetInputPort("applied_actuation"),
+        )
     if _has_input(controller, "desired_pose"):
         if source is None:
             source = TaskTrajectorySource(trajectory)
@@ -229,7 +236,9 @@ def MakeClosedLoop(
         if diagnostics is None:
             diagnostics = builder.AddNamedSystem(
                 "diagnostics_classifier",
-                SingularityClassifier(robot.num_joints, params.classifier, period),
+                SingularityClassifier(
+                    robot.num_joints, params.classifier, params.weights, period
+                ),
             )
             builder.Connect(
                 controller.GetOutputPort("robot_quantities"),

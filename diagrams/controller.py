@@ -9,17 +9,20 @@ import math
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from singularity_osc.core.classification import ClassifierParams
+from singularity_osc.core.constraints import JointLimitParams
 from singularity_osc.core.conventions import CONTROL_PERIOD
 from singularity_osc.core.osc import VARIANTS, OscParams
 from singularity_osc.core.strategies import Type1Params, Type2Params
+from singularity_osc.core.strategy_weights import WeightParams
 from singularity_osc.core.task_control import ExitTransitionParams, TaskGains
-from singularity_osc.models import RobotInfo, make_robot_plant
-from singularity_osc.systems.exit_transition import ExitTransition
+from singularity_osc.models import RobotInfo, get_robot_spec, make_robot_plant
+from singularity_osc.systems.joint_limits import JointLimits
 from singularity_osc.systems.osc_torque import OscTorque
 from singularity_osc.systems.robot_model import RobotModel
 from singularity_osc.systems.singularity_classifier import SingularityClassifier
 from singularity_osc.systems.strategies import Type1Strategy, Type2Strategy
-from singularity_osc.systems.task_control import TaskControl
+from singularity_osc.systems.task_command import TaskCommand
+from singularity_osc.systems.torque_rate_limiter import TorqueRateLimiter
 
 
 @dataclasses.dataclass
@@ -31,23 +34,33 @@ class ControllerParams:
     defaults); ``__post_init__`` validates every group, and is called again
     after such a load. ``MakeController`` copies the parameters it is given.
 
+    The defaults of a bare ``ControllerParams()`` are the library's; a
+    robot's are ``default_controller_params(robot)`` (its ``lambda_min``),
+    which ``MakeController`` and the scenarios start from.
+
     Attributes:
-        task_gains: PD gains of the task command and the exit law.
+        task_gains: PD gains and catch-up speeds of the task command and the
+            exit law.
         classifier: neighbourhood and classification thresholds.
+        weights: the strategy weight schedules across the neighbourhood's
+            border.
         type1, type2: strategy parameters (eqs. 15-19).
         exit_transition: eq. (20) parameters.
         osc: posture task and the damped baseline's floor.
+        joint_limits: the constraint layer (velocity and position limits).
         control_period: [s] the controller's sample period (1 kHz).
     """
 
     task_gains: TaskGains = dataclasses.field(default_factory=TaskGains)
     classifier: ClassifierParams = dataclasses.field(default_factory=ClassifierParams)
+    weights: WeightParams = dataclasses.field(default_factory=WeightParams)
     type1: Type1Params = dataclasses.field(default_factory=Type1Params)
     type2: Type2Params = dataclasses.field(default_factory=Type2Params)
     exit_transition: ExitTransitionParams = dataclasses.field(
         default_factory=ExitTransitionParams
     )
     osc: OscParams = dataclasses.field(default_factory=OscParams)
+    joint_limits: JointLimitParams = dataclasses.field(default_factory=JointLimitParams)
     control_period: float = CONTROL_PERIOD
 
     def __post_init__(self):
@@ -76,22 +89,48 @@ class ControllerParams:
 PARAMETER_GROUPS: dict[str, type] = {
     "task_gains": TaskGains,
     "classifier": ClassifierParams,
+    "weights": WeightParams,
     "type1": Type1Params,
     "type2": Type2Params,
     "exit_transition": ExitTransitionParams,
     "osc": OscParams,
+    "joint_limits": JointLimitParams,
 }
+
+# The damped baseline's eigenvalue floor, as a fraction of the robot's
+# lambda_min: inside the band where the paper's law blends, so that the two
+# act in the same region.
+DAMPED_FLOOR_FRACTION = 0.2
+
+
+def default_controller_params(robot: str) -> ControllerParams:
+    """The library defaults with ``robot``'s neighbourhood threshold
+    (``RobotSpec.lambda_min``) and the damped baseline's floor
+    (``DAMPED_FLOOR_FRACTION`` of it)."""
+    params = ControllerParams()
+    lambda_min = get_robot_spec(robot).lambda_min
+    if lambda_min is not None:
+        params.classifier.lambda_min = lambda_min
+        params.osc.damped_lambda_min = DAMPED_FLOOR_FRACTION * lambda_min
+    params.__post_init__()
+    return params
 
 
 # Output ports every variant exports, and those only the paper's has.
 COMMON_OUTPUTS = (
     "actuation",
+    "torque_command",
+    "osc_torque",
+    "rate_limited",
     "torque_saturated",
-    "unsaturated_actuation",
+    "joint_limit_active",
+    "position_limit_active",
     "robot_quantities",
     "singular_values",
     "lambda_per_direction",
     "task_command",
+    "exit_task_command",
+    "exit_count",
 )
 PAPER_OUTPUTS = (
     "classification",
@@ -100,10 +139,10 @@ PAPER_OUTPUTS = (
     "singular_sigma",
     "singular_lambda",
     "singular_d_s",
+    "singular_weights",
     "singular_directions",
     "type1_active",
     "type2_active",
-    "exit_state",
 )
 
 
@@ -117,18 +156,33 @@ def MakeController(
 ) -> Diagram:
     """Builds the controller of ``robot`` as one Diagram.
 
+    The systems, in the order of a tick: ``RobotModel`` (every
+    configuration-dependent quantity, once), for the paper's variant
+    ``SingularityClassifier``, ``TaskCommand`` (the normal command and the
+    exit transitions), for the paper's ``Type1Strategy`` and
+    ``Type2Strategy``, ``OscTorque`` (the variant's law), ``JointLimits``
+    (the constraint layer) and ``TorqueRateLimiter`` (the last safety net,
+    as libfranka's ``limitRate``).
+
     Input ports: ``estimated_state`` ([q; v], 2n), ``desired_pose``
     (abstract ``RigidTransform`` X_WD of the task frame), ``desired_velocity``
-    (6, [v; w]) and ``desired_acceleration`` (6, [a; alpha]).
-    Output ports: ``COMMON_OUTPUTS`` (``actuation`` first) and, for the
-    ``"paper"`` variant, ``PAPER_OUTPUTS``.
+    (6, [v; w]), ``desired_acceleration`` (6, [a; alpha]) and
+    ``applied_actuation`` (n, optional: the torque the robot applied at the
+    last tick, e.g. a discrete ``MultibodyPlant``'s
+    ``get_net_actuation_output_port()``; unconnected, the rate limiter uses
+    its own last output).
+    Output ports: ``COMMON_OUTPUTS`` (``actuation`` first: the torque to
+    apply; ``torque_command``: the command before the rate limiter, what the
+    metrics measure; ``osc_torque``: before the constraint layer) and, for
+    the ``"paper"`` variant, ``PAPER_OUTPUTS``.
 
     Args:
-        robot: a registered robot name (``"panda"``, ``"puma560"``); the
-            controller builds its own model of it.
+        robot: a registered robot name (``"panda"``, ``"puma560"``,
+            ``"ur5"``); the controller builds its own model of it.
         variant: ``"paper"`` (with the strategies), ``"plain"`` (no handling)
             or ``"damped"`` (eigenvalue-clamped task inertia).
-        params: ``ControllerParams``.
+        params: ``ControllerParams`` (default: ``default_controller_params``
+            of ``robot``).
         tool_offset: the task frame's offset from the flange (see
             ``add_robot``); must match the simulated robot's.
         q_nominal: posture target of the null-space task (default: the
@@ -137,7 +191,11 @@ def MakeController(
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
     # A copy: the systems keep these objects, and the caller's may change.
-    params = copy.deepcopy(params) if params is not None else ControllerParams()
+    params = (
+        copy.deepcopy(params)
+        if params is not None
+        else default_controller_params(robot)
+    )
     params.__post_init__()
     plant, info = make_robot_plant(robot, tool_offset=tool_offset)
     return _build(plant, info, variant, params, q_nominal)
@@ -145,88 +203,98 @@ def MakeController(
 
 def _build(plant, info: RobotInfo, variant, params: ControllerParams, q_nominal):
     n = info.num_joints
+    dt = params.control_period
     b = DiagramBuilder()
     model = b.AddNamedSystem("robot_model", RobotModel(plant, info.task_frame))
-    task = b.AddNamedSystem("task_control", TaskControl(params.task_gains))
+    task = b.AddNamedSystem(
+        "task_command", TaskCommand(params.task_gains, params.exit_transition, dt)
+    )
     torque = b.AddNamedSystem(
         "osc_torque",
-        OscTorque(info, variant=variant, params=params.osc, q_nominal=q_nominal),
+        OscTorque(
+            n,
+            info.nominal_q if q_nominal is None else q_nominal,
+            variant=variant,
+            params=params.osc,
+            control_period=dt,
+        ),
+    )
+    limits = b.AddNamedSystem(
+        "joint_limits",
+        JointLimits(
+            info.q_lower,
+            info.q_upper,
+            info.v_limit,
+            info.torque_limit,
+            params.joint_limits,
+        ),
+    )
+    limiter = b.AddNamedSystem(
+        "torque_rate_limiter", TorqueRateLimiter(info.torque_rate_limit, dt)
     )
     rq = model.get_output_port_robot_quantities()
     b.ExportInput(model.get_input_port_estimated_state(), "estimated_state")
-    desired_pose = b.ExportInput(task.get_input_port_desired_pose(), "desired_pose")
-    desired_velocity = b.ExportInput(
-        task.get_input_port_desired_velocity(), "desired_velocity"
-    )
-    b.ExportInput(task.get_input_port_desired_acceleration(), "desired_acceleration")
-    b.Connect(rq, task.get_input_port_robot_quantities())
-    b.Connect(rq, torque.get_input_port_robot_quantities())
+    for name in ("desired_pose", "desired_velocity", "desired_acceleration"):
+        b.ExportInput(task.GetInputPort(name), name)
+    b.ExportInput(limiter.get_input_port_applied_actuation(), "applied_actuation")
+    for system in (task, torque, limits):
+        b.Connect(rq, system.get_input_port_robot_quantities())
 
     if variant == "paper":
         classifier = b.AddNamedSystem(
             "singularity_classifier",
-            SingularityClassifier(n, params.classifier, params.control_period),
+            SingularityClassifier(n, params.classifier, params.weights, dt),
         )
-        exit_ = b.AddNamedSystem(
-            "exit_transition",
-            ExitTransition(
-                params.task_gains,
-                dataclasses.replace(
-                    params.exit_transition, control_period=params.control_period
-                ),
-            ),
+        type1 = b.AddNamedSystem(
+            "type1_strategy",
+            Type1Strategy(n, params.type1, info.q_lower, info.q_upper),
         )
-        type1 = b.AddNamedSystem("type1_strategy", Type1Strategy(n, params.type1))
-        type2 = b.AddNamedSystem(
-            "type2_strategy", Type2Strategy(n, params.type2, params.control_period)
-        )
+        type2 = b.AddNamedSystem("type2_strategy", Type2Strategy(n, params.type2, dt))
+        classification = classifier.get_output_port_classification()
         b.Connect(rq, classifier.get_input_port_robot_quantities())
-        b.Connect(rq, exit_.get_input_port_robot_quantities())
-        b.Connect(
-            classifier.get_output_port_in_neighbourhood(),
-            exit_.get_input_port_in_neighbourhood(),
-        )
-        b.ConnectInput(desired_pose, exit_.get_input_port_desired_pose())
-        b.ConnectInput(desired_velocity, exit_.get_input_port_desired_velocity())
-        b.Connect(
-            task.get_output_port_task_command(), exit_.get_input_port_pd_task_command()
-        )
-        command = exit_.get_output_port_task_command()
+        b.Connect(classification, task.get_input_port_classification())
         for strategy in (type1, type2):
             b.Connect(rq, strategy.get_input_port_robot_quantities())
+            b.Connect(classification, strategy.get_input_port_classification())
             b.Connect(
-                classifier.get_output_port_classification(),
-                strategy.get_input_port_classification(),
+                task.get_output_port_task_command(),
+                strategy.get_input_port_task_command(),
             )
-            b.Connect(
-                classifier.get_output_port_task_split(),
-                strategy.get_input_port_task_split(),
-            )
-            b.Connect(command, strategy.get_input_port_task_command())
-        b.Connect(
-            classifier.get_output_port_task_split(),
-            torque.get_input_port_task_split(),
-        )
+        b.Connect(classification, torque.get_input_port_classification())
         b.Connect(type1.get_output_port_tasks(), torque.get_input_port_type1_tasks())
         b.Connect(type2.get_output_port_tasks(), torque.get_input_port_type2_tasks())
-    else:
-        command = task.get_output_port_task_command()
-    b.Connect(command, torque.get_input_port_task_command())
-
-    b.ExportOutput(torque.get_output_port_actuation(), "actuation")
-    b.ExportOutput(torque.get_output_port_torque_saturated(), "torque_saturated")
-    b.ExportOutput(
-        torque.get_output_port_unsaturated_actuation(), "unsaturated_actuation"
+    b.Connect(
+        task.get_output_port_exit_task_command(), torque.get_input_port_task_command()
     )
-    b.ExportOutput(rq, "robot_quantities")
-    b.ExportOutput(model.get_output_port_singular_values(), "singular_values")
-    b.ExportOutput(model.get_output_port_lambda_per_direction(), "lambda_per_direction")
-    b.ExportOutput(command, "task_command")
+    b.Connect(
+        torque.get_output_port_torque_command(), limits.get_input_port_torque_command()
+    )
+    b.Connect(
+        limits.get_output_port_torque_command(),
+        limiter.get_input_port_torque_command(),
+    )
+
+    exported = {
+        "actuation": limiter.get_output_port_actuation(),
+        "torque_command": limits.get_output_port_torque_command(),
+        "osc_torque": torque.get_output_port_torque_command(),
+        "rate_limited": limiter.get_output_port_rate_limited(),
+        "torque_saturated": limits.get_output_port_torque_saturated(),
+        "joint_limit_active": limits.get_output_port_joint_limit_active(),
+        "position_limit_active": limits.get_output_port_position_limit_active(),
+        "robot_quantities": rq,
+        "singular_values": model.get_output_port_singular_values(),
+        "lambda_per_direction": model.get_output_port_lambda_per_direction(),
+        "task_command": task.get_output_port_task_command(),
+        "exit_task_command": task.get_output_port_exit_task_command(),
+        "exit_count": task.get_output_port_exit_count(),
+    }
+    for name in COMMON_OUTPUTS:
+        b.ExportOutput(exported[name], name)
     if variant == "paper":
         others = {
             "type1_active": type1.get_output_port_active(),
             "type2_active": type2.get_output_port_active(),
-            "exit_state": exit_.get_output_port_exit_state(),
         }
         for name in PAPER_OUTPUTS:  # the classifier's ports have these names
             port = others[name] if name in others else classifier.GetOutputPort(name)

@@ -42,7 +42,10 @@ from singularity_osc.core.trajectories import (
     TaskTrajectory,
 )
 from singularity_osc.core.validation import is_finite_real
-from singularity_osc.diagrams.controller import ControllerParams
+from singularity_osc.diagrams.controller import (
+    ControllerParams,
+    default_controller_params,
+)
 from singularity_osc.models import get_robot_spec, robot_names
 
 SCENARIOS_DIR = Path(__file__).resolve().parent / "scenarios"
@@ -108,7 +111,9 @@ class Scenario:
         q_nominal: the null-space posture target (named pose or n numbers);
             None: the robot's nominal posture.
         controller_params: every parameter of the controller (a file names
-            only the fields it changes).
+            only the fields it changes, over the robot's defaults,
+            ``default_controller_params(robot)``, which ``Scenario(robot=...)``
+            fills in when it is not given).
         plant_config: the simulated plant (Drake's ``MultibodyPlantConfig``;
             its ``time_step`` must equal ``controller_params.control_period``).
         simulator_config: Drake's ``SimulatorConfig``.
@@ -128,9 +133,7 @@ class Scenario:
     )
     controller: str = "paper"
     q_nominal: list[float] | str | None = None
-    controller_params: ControllerParams = dataclasses.field(
-        default_factory=ControllerParams
-    )
+    controller_params: ControllerParams | None = None
     plant_config: MultibodyPlantConfig = dataclasses.field(
         default_factory=lambda: MultibodyPlantConfig(time_step=CONTROL_PERIOD)
     )
@@ -141,6 +144,10 @@ class Scenario:
         default_factory=_default_visualization
     )
     description: str = ""
+
+    def __post_init__(self):
+        if self.controller_params is None and self.robot in robot_names():
+            self.controller_params = default_controller_params(self.robot)
 
 
 # What a scenario file (after all layers) must give.
@@ -342,7 +349,9 @@ def validate_closed_loop_fields(scenario: Scenario) -> Scenario:
     params = scenario.controller_params
     if not isinstance(params, ControllerParams):
         raise ValueError(
-            f"controller_params must be a ControllerParams, got {type(params).__name__}"
+            "controller_params must be a ControllerParams, got "
+            f"{type(params).__name__} (Scenario(robot=...) fills in the robot's "
+            "defaults)"
         )
     params.__post_init__()
     step = scenario.plant_config.time_step
@@ -402,14 +411,28 @@ def scenario_file(name: str) -> Path:
     return SCENARIOS_DIR / f"{name}.yaml"
 
 
-def _layer(defaults: Scenario, source: str, **kwargs) -> Scenario:
-    """One layer (``filename=`` or ``data=``) over ``defaults``."""
-    raw = None
+def _raw_layer(source: str, **kwargs):
+    """One layer's untyped YAML (``filename=`` or ``data=``), keys checked."""
     try:
         raw = yaml_load(**kwargs)
         if raw is None:
             raise ValueError("the scenario is empty")
         _check_raw(raw)
+        return raw
+    except ValueError as e:
+        raise ValueError(f"{source}: {e}") from None
+    except Exception as e:
+        # The YAML parser's own errors (yaml.YAMLError) span several lines.
+        if type(e).__module__.startswith("yaml"):
+            message = " ".join(str(e).split())
+            raise ValueError(f"{source}: invalid YAML: {message}") from None
+        raise
+
+
+def _layer(defaults: Scenario, source: str, raw, **kwargs) -> Scenario:
+    """One layer (``filename=`` or ``data=``, already read as ``raw``) over
+    ``defaults``."""
+    try:
         return yaml_load_typed(schema=Scenario, defaults=defaults, **kwargs)
     except (RuntimeError, ValueError, TypeError) as e:
         # yaml_load_typed raises RuntimeError for type mismatches (naming the
@@ -421,12 +444,6 @@ def _layer(defaults: Scenario, source: str, **kwargs) -> Scenario:
         if path is not None:
             message = f"{path} must be a number, got {bad.group(1)!r}"
         raise ValueError(f"{source}: {message}") from None
-    except Exception as e:
-        # The YAML parser's own errors (yaml.YAMLError) span several lines.
-        if type(e).__module__.startswith("yaml"):
-            message = " ".join(str(e).split())
-            raise ValueError(f"{source}: invalid YAML: {message}") from None
-        raise
 
 
 def LoadScenario(
@@ -436,7 +453,9 @@ def LoadScenario(
     data: str | None = None,
     scenario_text: str | None = None,
 ) -> Scenario:
-    """Loads and validates one scenario, in layers over ``Scenario()``.
+    """Loads and validates one scenario, in layers over ``Scenario(robot=R)``
+    (the robot's controller defaults; R is the ``robot`` the layers name, the
+    last one that does).
 
     Args:
         name: a shipped scenario (``scenario_names()``), or
@@ -454,20 +473,29 @@ def LoadScenario(
         raise ValueError("LoadScenario needs exactly one of name, filename, data")
     if name is not None:
         filename = scenario_file(name)
+    layers = []  # (source, raw, yaml_load keyword arguments)
     if filename is not None:
         filename = Path(filename)
         source = str(filename)
         if not filename.is_file():
             raise ValueError(f"{source}: no such scenario file")
-        scenario = _layer(Scenario(), source, filename=str(filename))
+        kwargs = {"filename": str(filename)}
     else:
         source = "<data>"
         if not data.strip():
             raise ValueError(f"{source}: the scenario is empty")
-        scenario = _layer(Scenario(), source, data=data)
+        kwargs = {"data": data}
+    layers.append((source, _raw_layer(source, **kwargs), kwargs))
     if scenario_text is not None and scenario_text.strip():
+        kwargs = {"data": scenario_text}
+        layers.append(
+            ("<scenario_text>", _raw_layer("<scenario_text>", **kwargs), kwargs)
+        )
         source += " with <scenario_text>"
-        scenario = _layer(scenario, "<scenario_text>", data=scenario_text)
+    robots = [raw["robot"] for _, raw, _ in layers if raw.get("robot") is not None]
+    scenario = Scenario(robot=robots[-1] if robots else None)
+    for layer_source, raw, kwargs in layers:
+        scenario = _layer(scenario, layer_source, raw, **kwargs)
     try:
         return validate_scenario(scenario)
     except ValueError as e:

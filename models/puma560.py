@@ -159,5 +159,12 @@ register_robot(
         # each joint's torque limit per 1 ms tick (10 x the limit per
         # second) and 1.0 m/s, 2.0 rad/s of the task frame.
         drive_limits=DriveLimits(task_speed=(1.0, 2.0), torque_rate_per_limit=10.0),
+        # The neighbourhood threshold on the eigenvalues of Lambda^-1: the heavy
+        # motors make the PUMA's smallest eigenvalue 0.02-0.025 at regular
+        # postures (qn: 0.024), so the Panda's 0.05 would put every posture in
+        # the neighbourhood; among sampled postures with sigma_6 > 0.1
+        # (`singularity-osc survey --robot puma560`) 0.1 % have one <= 0.005
+        # (0.01: 16 %).
+        lambda_min=0.005,
     )
 )

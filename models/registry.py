@@ -12,6 +12,7 @@ other folder lists them.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
@@ -176,6 +177,10 @@ class RobotSpec:
         bench_tracking: the benchmark's tracking run (``BenchTracking``).
         urdf: the published URDF to load instead of ``model_file``.
         drive_limits: ``DriveLimits`` (torque rate, Cartesian speed).
+        lambda_min: the controller's neighbourhood threshold on the
+            eigenvalues of ``Lambda^-1`` for this robot (their scale is the
+            inverse of the robot's effective mass, so it is a property of
+            the robot; each model module gives its reason).
     """
 
     name: str
@@ -195,11 +200,19 @@ class RobotSpec:
     bench_tracking: BenchTracking | None = None
     urdf: UrdfModel | None = None
     drive_limits: DriveLimits | None = None
+    lambda_min: float | None = None
 
     def __post_init__(self):
         if (self.model_file is None) == (self.urdf is None):
             raise ValueError(
                 f"robot {self.name!r}: give exactly one of model_file and urdf"
+            )
+        if self.lambda_min is not None and not (
+            math.isfinite(self.lambda_min) and self.lambda_min > 0
+        ):
+            raise ValueError(
+                f"robot {self.name!r}: lambda_min must be positive, got "
+                f"{self.lambda_min!r}"
             )
 
 

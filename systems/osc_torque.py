@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, LeafSystem, ValueProducer
+from pydrake.systems.framework import (
+    Context,
+    DiscreteValues,
+    LeafSystem,
+)
 
 from singularity_osc.core import osc
-from singularity_osc.core.strategies import SjsTask
-from singularity_osc.core.task_split import TaskSplit
-from singularity_osc.models import RobotInfo
+from singularity_osc.core.classification_blend import TickClassification
+from singularity_osc.core.conventions import CONTROL_PERIOD
+from singularity_osc.core.strategies import strategy_gamma
+from singularity_osc.core.validation import require_positive
 from singularity_osc.systems.validation import (
     eval_finite,
     eval_robot_quantities,
@@ -21,19 +26,26 @@ class OscTorque(LeafSystem):
     """Joint torques from the task command, the strategies' tasks, gravity
     and Coriolis compensation and, for a redundant arm, a joint posture task.
 
-    ``variant`` selects the law:
+    ``variant`` selects the law (``core.osc``):
 
-    - ``"paper"``: outside the singular neighbourhood the full-task OSC,
-      ``Gamma = J^T Lambda (F* - Jdot v)``; inside, eq. (14):
-      ``J_ns^T F_ns + J_sjs^T Lambda_sjs gamma`` with the strategies' tasks.
-    - ``"plain"``: the full-task OSC everywhere with
-      ``Lambda = (J A^-1 J^T)^-1``: the paper's "without strategy".
+    - ``"paper"``: outside the singular neighbourhood the full-task OSC;
+      inside, eq. (14) blended at its borders
+      (``core.osc.blended_paper_acceleration``): per singular direction the
+      strategies' value (Type 1 and Type 2 blended by the direction's Type 1
+      share) weighed by the direction's strategy weight w against the
+      full-task law's, the rows nested by decreasing singular value; with
+      several classifications (a degenerate cluster forming or splitting)
+      their laws blended by their shares.
+    - ``"plain"``: the full-task OSC everywhere with ``Lambda = (J A^-1
+      J^T)^-1``: the paper's "without strategy".
     - ``"damped"``: the full-task OSC with the eigenvalues of ``Lambda^-1``
       floored at ``params.damped_lambda_min`` (``core.osc.damped_inertia``).
 
-    All add ``b + g`` (eq. 2) and, when n > 6, ``N^T A (kp (q_nominal - q) -
-    kv qd)`` with N the null space of every task above. The sum is clipped to
-    the actuators' effort limits; ``torque_saturated`` says when it was.
+    Each gives a joint acceleration ``qdd``; for n > 6 the posture task
+    (``core.osc.posture_acceleration``) is added in the null space of
+    everything above it; the torque is ``A qdd + b + g`` (eq. 2). It is not
+    clipped here: the constraint layer (``JointLimits``) keeps it inside the
+    torque, velocity and position limits.
 
     .. pydrake_system::
 
@@ -41,53 +53,55 @@ class OscTorque(LeafSystem):
         input_ports:
         - robot_quantities
         - task_command
-        - task_split
+        - classification
         - type1_tasks
         - type2_tasks
         output_ports:
-        - actuation
-        - torque_saturated
-        - unsaturated_actuation
+        - torque_command
 
     Ports:
         robot_quantities: abstract ``RobotQuantities``.
-        task_command: (6) unit-mass task command F* ``[v; w]`` [m/s^2, rad/s^2].
-        task_split: abstract ``TaskSplit`` or None (``SingularityClassifier``);
-            read by the ``"paper"`` variant only (the baselines leave it, and
-            the two below, unconnected).
-        type1_tasks, type2_tasks: abstract tuples of ``SjsTask`` (paper only).
-        actuation: (n) [N m], clipped to the torque limits.
-        torque_saturated: (1) 1.0 when any joint was clipped.
-        unsaturated_actuation: (n) [N m], before clipping.
+        task_command: (6) unit-mass task command F* ``[v; w]`` [m/s^2,
+            rad/s^2]: ``TaskCommand.exit_task_command`` (with the exit
+            transitions).
+        classification: abstract ``TickClassification`` (paper only; the
+            baselines leave it, and the two below, unconnected).
+        type1_tasks, type2_tasks: the strategies' tasks (paper only).
+        torque_command: (n) [N m] the task law's torque.
 
-    Stateless; every output has direct feedthrough from every input.
+    ``torque_command`` has direct feedthrough from every input. State: the
+    posture task's speed limit, ramped from 0 to ``posture_v_max`` at
+    ``posture_ramp`` by a periodic update at ``control_period`` (a start far
+    from the nominal posture does not step the torque).
 
     Args:
-        robot: the ``RobotInfo`` of the controlled robot (torque limits).
+        num_joints: n.
         variant: ``"paper"``, ``"plain"`` or ``"damped"``.
         params: ``OscParams`` (posture gains, damped floor).
-        q_nominal: posture target (n) [rad]; default ``robot.nominal_q``.
+        q_nominal: posture target (n) [rad] (used when n > 6).
+        control_period: [s].
     """
 
     def __init__(
         self,
-        robot: RobotInfo,
+        num_joints: int,
+        q_nominal,
         *,
         variant: str = "paper",
         params: osc.OscParams | None = None,
-        q_nominal=None,
+        control_period: float = CONTROL_PERIOD,
     ):
         super().__init__()
         if variant not in osc.VARIANTS:
             raise ValueError(
                 f"OscTorque: variant must be one of {osc.VARIANTS}, got {variant!r}"
             )
+        require_positive("OscTorque", "control_period", control_period)
         self._variant = variant
         self._params = params if params is not None else osc.OscParams()
-        n = robot.num_joints
+        n = int(num_joints)
         self._n = n
-        self._limit = np.asarray(robot.torque_limit, dtype=float)
-        q_nominal = robot.nominal_q if q_nominal is None else q_nominal
+        self._dt = float(control_period)
         self._q_nominal = np.asarray(q_nominal, dtype=float)
         if self._q_nominal.shape != (n,) or not np.all(np.isfinite(self._q_nominal)):
             raise ValueError(f"OscTorque: q_nominal must be {n} finite numbers")
@@ -97,8 +111,8 @@ class OscTorque(LeafSystem):
         self._task_command = self.DeclareVectorInputPort("task_command", 6)
         # Every variant has the same ports, so that a diagram can be rewired
         # from one variant to another; only "paper" reads the last three.
-        self._task_split = self.DeclareAbstractInputPort(
-            "task_split", AbstractValue.Make(object())
+        self._classification = self.DeclareAbstractInputPort(
+            "classification", AbstractValue.Make(object())
         )
         self._type1 = self.DeclareAbstractInputPort(
             "type1_tasks", AbstractValue.Make(())
@@ -106,35 +120,15 @@ class OscTorque(LeafSystem):
         self._type2 = self.DeclareAbstractInputPort(
             "type2_tasks", AbstractValue.Make(())
         )
+        self._posture_speed = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
         inputs = [self._robot_quantities, self._task_command]
         if variant == "paper":
-            inputs += [self._task_split, self._type1, self._type2]
+            inputs += [self._classification, self._type1, self._type2]
         tickets = {p.ticket() for p in inputs}
-        self._torque = self.DeclareCacheEntry(
-            "torque",
-            ValueProducer(
-                allocate=AbstractValue.Make(object()).Clone, calc=self._calc_torque
-            ),
-            prerequisites_of_calc=tickets,
-        )
-        from_torque = {self._torque.ticket()}
-        self._actuation = self.DeclareVectorOutputPort(
-            "actuation",
-            n,
-            lambda c, o: o.SetFromVector(self._torque.Eval(c)[0]),
-            prerequisites_of_calc=from_torque,
-        )
-        self._saturated = self.DeclareVectorOutputPort(
-            "torque_saturated",
-            1,
-            lambda c, o: o.SetAtIndex(0, float(self._torque.Eval(c)[1])),
-            prerequisites_of_calc=from_torque,
-        )
-        self._unsaturated = self.DeclareVectorOutputPort(
-            "unsaturated_actuation",
-            n,
-            lambda c, o: o.SetFromVector(self._torque.Eval(c)[2]),
-            prerequisites_of_calc=from_torque,
+        tickets.add(self.discrete_state_ticket(self._posture_speed))
+        self._torque = self.DeclareVectorOutputPort(
+            "torque_command", n, self._calc_torque, prerequisites_of_calc=tickets
         )
 
     @property
@@ -147,8 +141,8 @@ class OscTorque(LeafSystem):
     def get_input_port_task_command(self):
         return self._task_command
 
-    def get_input_port_task_split(self):
-        return self._task_split
+    def get_input_port_classification(self):
+        return self._classification
 
     def get_input_port_type1_tasks(self):
         return self._type1
@@ -156,44 +150,76 @@ class OscTorque(LeafSystem):
     def get_input_port_type2_tasks(self):
         return self._type2
 
-    def get_output_port_actuation(self):
-        return self._actuation
+    def get_output_port_torque_command(self):
+        return self._torque
 
-    def get_output_port_torque_saturated(self):
-        return self._saturated
+    def _with_posture(self, rq, qdd, N, v_max: float) -> np.ndarray:
+        if self._n <= 6:
+            return qdd
+        p = self._params
+        return qdd + N @ osc.posture_acceleration(
+            rq.q, rq.v, self._q_nominal, p.posture_kp, p.posture_kv, v_max
+        )
 
-    def get_output_port_unsaturated_actuation(self):
-        return self._unsaturated
-
-    def _calc_torque(self, context: Context, value: AbstractValue) -> None:
-        rq = eval_robot_quantities(self._robot_quantities, context, self._n)
-        F_star = eval_finite(self._task_command, context)
-        split = None
-        if self._variant == "paper":
-            split = eval_typed(
-                self._task_split,
-                context,
-                (TaskSplit, type(None)),
-                "a TaskSplit or None",
+    def _tasks(self, context: Context, port, tick: TickClassification):
+        tasks = eval_typed(port, context, tuple, "a tuple of SjsTask tuples")
+        if tasks and len(tasks) != len(tick.corners):
+            raise ValueError(
+                f"{self.get_name() or 'OscTorque'}: input port "
+                f"'{port.get_name()}' has {len(tasks)} corners, the "
+                f"classification {len(tick.corners)}"
             )
-        if split is not None:
-            tasks = []
-            for port in (self._type1, self._type2):
-                port_tasks = eval_typed(port, context, tuple, "a tuple of SjsTask")
-                if not all(isinstance(t, SjsTask) for t in port_tasks):
-                    raise ValueError(
-                        f"{self.get_name() or 'OscTorque'}: input port "
-                        f"'{port.get_name()}' must carry a tuple of SjsTask"
-                    )
-                tasks += port_tasks
-            Gamma, N = osc.paper_task_torque(rq, split, F_star, tasks)
-        elif self._variant == "damped":
-            Lambda = osc.damped_inertia(rq, self._params.damped_lambda_min)
-            Gamma, N = osc.full_task_torque(rq, F_star, Lambda)
+        return tasks
+
+    def _paper(self, context, rq, a, v_max) -> np.ndarray:
+        tick = eval_typed(
+            self._classification, context, TickClassification, "a TickClassification"
+        )
+        if not tick.classification.directions:
+            qdd, N = osc.baseline_acceleration(rq, a, osc.plain_inertia(rq))
+            return self._with_posture(rq, qdd, N, v_max)
+        type1 = self._tasks(context, self._type1, tick)
+        type2 = self._tasks(context, self._type2, tick)
+        qdd = np.zeros(self._n)
+        for k, corner in enumerate(tick.corners):
+            if corner.share <= 0.0:
+                continue
+            if corner.split is None:  # no direction in this corner
+                qdd_c, N = osc.baseline_acceleration(rq, a, osc.plain_inertia(rq))
+            else:
+                gamma = np.array(
+                    [
+                        strategy_gamma(s, t1, t2)
+                        for s, t1, t2 in zip(
+                            corner.type1_shares, type1[k], type2[k], strict=True
+                        )
+                    ]
+                )
+                qdd_c, N, _ = osc.blended_paper_acceleration(
+                    rq, corner.split, a, gamma, corner.weights, corner.order
+                )
+            qdd = qdd + corner.share * self._with_posture(rq, qdd_c, N, v_max)
+        return qdd
+
+    def _calc_torque(self, context: Context, output) -> None:
+        rq = eval_robot_quantities(self._robot_quantities, context, self._n)
+        a = eval_finite(self._task_command, context) - rq.Jdot_v
+        v_max = float(context.get_discrete_state(self._posture_speed).value()[0])
+        if self._variant == "paper":
+            qdd = self._paper(context, rq, a, v_max)
         else:
-            Gamma, N = osc.full_task_torque(rq, F_star, osc.plain_inertia(rq))
-        Gamma = Gamma + rq.b + rq.g
-        if self._n > 6:
-            Gamma = Gamma + osc.posture_torque(rq, N, self._q_nominal, self._params)
-        clipped, saturated = osc.saturate(Gamma, self._limit)
-        value.set_value((clipped, saturated, Gamma))
+            if self._variant == "damped":
+                Lambda = osc.damped_inertia(rq, self._params.damped_lambda_min)
+            else:
+                Lambda = osc.plain_inertia(rq)
+            qdd, N = osc.baseline_acceleration(rq, a, Lambda)
+            qdd = self._with_posture(rq, qdd, N, v_max)
+        output.SetFromVector(rq.A @ qdd + rq.b + rq.g)
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        p = self._params
+        v = context.get_discrete_state(self._posture_speed).value()[0]
+        discrete_state.set_value(
+            self._posture_speed,
+            [osc.ramped_speed(v, p.posture_v_max, p.posture_ramp, self._dt)],
+        )

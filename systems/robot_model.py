@@ -17,8 +17,8 @@ from singularity_osc.systems.validation import eval_finite
 class RobotModel(LeafSystem):
     """Evaluates ``RobotQuantities`` (pose and velocity of the task frame, J,
     ``Jdot v``, A with its Cholesky factor and inverse, gravity and Coriolis
-    terms, the kinematic Hessian, the SVD of J, ``Lambda^-1`` and
-    ``lambda_i``) from the estimated state, and hands them on.
+    terms, the kinematic Hessian, the SVD of J, ``Lambda^-1`` and its
+    eigenvalues) from the estimated state, and hands them on.
 
     .. pydrake_system::
 
@@ -35,7 +35,11 @@ class RobotModel(LeafSystem):
         robot_quantities: abstract ``RobotQuantities`` (read-only: every
             consumer receives the same object).
         singular_values: (6) singular values of J, decreasing.
-        lambda_per_direction: (6) ``lambda_i = sigma_i^2 v_i^T A^-1 v_i``.
+        lambda_per_direction: (6) lambda_i of each SVD direction (column i
+            of U, sigma decreasing): the eigenvalue of ``Lambda^-1`` of the
+            same rank (the smallest singular value gets the smallest
+            eigenvalue), what the neighbourhood test compares with
+            ``lambda_min`` (paper section 2.1).
 
     All outputs have direct feedthrough from ``estimated_state`` only. The
     quantities live in one cache entry keyed to ``estimated_state``: however
@@ -88,7 +92,9 @@ class RobotModel(LeafSystem):
         self._lambda = self.DeclareVectorOutputPort(
             "lambda_per_direction",
             6,
-            lambda context, out: out.SetFromVector(self.quantities(context).lambda_dir),
+            lambda context, out: out.SetFromVector(
+                self.quantities(context).eigenvalues[::-1]
+            ),
             prerequisites_of_calc={self._quantities.ticket()},
         )
 

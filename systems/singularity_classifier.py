@@ -2,25 +2,36 @@
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import (
+    Context,
+    DiscreteValues,
+    LeafSystem,
+    ValueProducer,
+)
 
-from singularity_osc.core.classification import ClassifierParams, classify_quantities
+from singularity_osc.core.classification import ClassifierParams
+from singularity_osc.core.classification_blend import (
+    MemoryLayout,
+    TickClassification,
+    classify_tick,
+)
 from singularity_osc.core.conventions import CONTROL_PERIOD
 from singularity_osc.core.singular_directions import (
     NUM_TASK_DIRECTIONS,
-    ClassificationLayout,
+    per_slot,
+    slot_directions,
 )
-from singularity_osc.core.task_split import task_split
+from singularity_osc.core.strategy_weights import WeightParams, weight_of
 from singularity_osc.core.validation import require_positive
 from singularity_osc.systems.validation import eval_robot_quantities
 
 
 class SingularityClassifier(LeafSystem):
-    """Decides the singular neighbourhood, splits the task with the SVD of J
-    and labels each singular direction Type 1 or Type 2 (paper section 2.1;
-    the decisions are documented in ``core.classification``).
+    """Decides the singular neighbourhood from the eigenvalues of
+    ``Lambda^-1``, splits the task with the SVD of J, labels each singular
+    direction Type 1 or Type 2 and gives it its strategy weight (paper
+    section 2.1; ``core.classification`` and ``core.classification_blend``).
 
     .. pydrake_system::
 
@@ -29,56 +40,56 @@ class SingularityClassifier(LeafSystem):
         - robot_quantities
         output_ports:
         - classification
-        - task_split
         - in_neighbourhood
-        - singular_values
-        - lambda_per_direction
         - singular_types
         - singular_sigma
         - singular_lambda
         - singular_d_s
+        - singular_weights
         - singular_directions
 
     Ports:
         robot_quantities: abstract ``RobotQuantities`` from ``RobotModel``.
-        classification: abstract ``Classification``: singular values,
-            lambda_i, the singular mask and the singular directions (slot,
-            type, sigma, lambda, d_s, u_s, v_s, grad sigma = u_s^T H v_s of
-            eq. 15).
-        task_split: abstract ``TaskSplit`` (eq. 6: U_ns, U_s, V_s, J_ns,
-            Lambda_ns, Jbar_ns, N_ns), or None outside the neighbourhood.
+        classification: abstract ``TickClassification``: the corners'
+            classifications (directions with slot, type, sigma, lambda, d_s,
+            u_s, v_s, grad sigma), their shares, task splits (eq. 6), Type 1
+            shares and strategy weights, and the weight of each eigenvalue
+            rank. What the strategies, the task command and the torque law
+            read.
         in_neighbourhood: (1) 1.0 inside the singular neighbourhood.
-        singular_values, lambda_per_direction: (6) of the SVD directions.
-        singular_types: (6) per slot: 0 (no direction), 1 (Type 1), 2
-            (Type 2).
+        singular_types: (6) per slot, of the primary classification: 0 (no
+            direction), 1 (Type 1), 2 (Type 2).
         singular_sigma, singular_lambda, singular_d_s: (6) per slot.
+        singular_weights: (6) per slot, the strategy weight w (0: the
+            full-task law, 1: the strategy).
         singular_directions: (36) ``u_s`` (6, ``[v; w]``) of slots 0-5 in
             turn; zeros for an empty slot.
 
-    Timing: the classification runs in a periodic discrete update at
-    ``control_period`` (and at initialization); its result is the discrete
-    state, which the outputs read. Under a discrete ``MultibodyPlant`` with
-    sampled output ports (Drake's default) the update at t_k sees the state
-    the plant will be actuated from at t_k+1, so the result is not delayed;
-    and the classification, with its optimisation, runs once per tick
-    however many systems read it. The state also carries last tick's
-    directions, used for hysteresis, sign alignment, stable slots and warm
-    starts. Only ``task_split`` has direct feedthrough (from
-    ``robot_quantities``): it is computed from the current quantities and the
-    stored directions. To evaluate the outputs for a fixed input without a
-    Simulator, apply the update first, e.g.
-    ``context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))``.
+    Every output has direct feedthrough from ``robot_quantities``: it is
+    this tick's classification, computed once (one cache entry) from the
+    current quantities and the memory of last tick's (discrete state: each
+    corner's directions, for hysteresis, sign alignment, stable slots and
+    warm starts, and the rank weights). A periodic discrete update at
+    ``control_period`` stores the classification as the memory; it runs in
+    the same phase as a discrete plant's step, so the classification that
+    the torque of tick k uses is the one that tick k stores. To evaluate the
+    outputs for a fixed input, just evaluate them; to advance the memory,
+    apply the update (``context.SetDiscreteState(
+    dut.EvalUniquePeriodicDiscreteUpdate(context))``).
 
     Args:
         num_joints: n, the robot's number of joints.
         params: thresholds (validated by ``ClassifierParams``).
-        control_period: [s] period of the update (the paper's 1 kHz).
+        weights: the strategy weight schedules.
+        control_period: [s] period of the update (the paper's 1 kHz), also
+            the dt of the weights' rate bound.
     """
 
     def __init__(
         self,
         num_joints: int,
         params: ClassifierParams | None = None,
+        weights: WeightParams | None = None,
         control_period: float = CONTROL_PERIOD,
     ):
         super().__init__()
@@ -90,63 +101,82 @@ class SingularityClassifier(LeafSystem):
         self._params = params if params is not None else ClassifierParams()
         if not isinstance(self._params, ClassifierParams):
             raise ValueError("SingularityClassifier: params must be ClassifierParams")
+        self._weights = weights if weights is not None else WeightParams()
+        if not isinstance(self._weights, WeightParams):
+            raise ValueError("SingularityClassifier: weights must be WeightParams")
         require_positive("SingularityClassifier", "control_period", control_period)
         self._n = int(num_joints)
-        self._layout = ClassificationLayout(self._n)
+        self._dt = float(control_period)
+        self._layout = MemoryLayout(self._n)
         self._robot_quantities = self.DeclareAbstractInputPort(
             "robot_quantities", AbstractValue.Make(object())
         )
-        self._state = self.DeclareDiscreteState(self._layout.size)
+        self._memory = self.DeclareDiscreteState(self._layout.initial())
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
-
-        state_only = {self.discrete_state_ticket(self._state)}
-        self._classification = self.DeclareAbstractOutputPort(
-            "classification",
-            lambda: AbstractValue.Make(object()),
-            self._calc_classification,
-            prerequisites_of_calc=state_only,
+        self._unpacked = self.DeclareCacheEntry(
+            "memory",
+            ValueProducer(
+                allocate=AbstractValue.Make(object()).Clone,
+                calc=lambda c, v: v.set_value(
+                    self._layout.unpack(c.get_discrete_state(self._memory).value())
+                ),
+            ),
+            prerequisites_of_calc={self.discrete_state_ticket(self._memory)},
         )
-        self._task_split = self.DeclareAbstractOutputPort(
-            "task_split",
-            lambda: AbstractValue.Make(object()),
-            self._calc_task_split,
+        self._tick = self.DeclareCacheEntry(
+            "tick",
+            ValueProducer(
+                allocate=AbstractValue.Make(object()).Clone, calc=self._calc_tick
+            ),
             prerequisites_of_calc={
-                self.discrete_state_ticket(self._state),
+                self._unpacked.ticket(),
                 self._robot_quantities.ticket(),
             },
         )
-        L = self._layout
+        from_tick = {self._tick.ticket()}
+        self._classification = self.DeclareAbstractOutputPort(
+            "classification",
+            lambda: AbstractValue.Make(object()),
+            lambda c, v: v.set_value(self._tick.Eval(c)),
+            prerequisites_of_calc=from_tick,
+        )
 
-        def header(sl):
-            return lambda context, out: out.SetFromVector(self._stored(context)[sl])
+        def slots(field):
+            return lambda c, out: out.SetFromVector(
+                per_slot(self._tick.Eval(c).classification.directions, field)
+            )
 
-        def per_slot(index):
-            return lambda context, out: out.SetFromVector(
-                L.slot_field(self._stored(context), index)
+        def weight(c, out):
+            tick = self._tick.Eval(c)
+            out.SetFromVector(
+                per_slot(
+                    tick.classification.directions,
+                    lambda d: weight_of(tick.rank_weights, tick.eigenvalues, d.lam),
+                )
             )
 
         vectors = [
             (
                 "in_neighbourhood",
                 1,
-                lambda c, o: o.SetAtIndex(0, self._stored(c)[0] > 0),
+                lambda c, o: o.SetAtIndex(0, self._tick.Eval(c).in_neighbourhood),
             ),
-            ("singular_values", 6, header(L.SINGULAR_VALUES)),
-            ("lambda_per_direction", 6, header(L.LAMBDA_PER_DIRECTION)),
-            ("singular_types", 6, per_slot(L.KIND)),
-            ("singular_sigma", 6, per_slot(L.SIGMA)),
-            ("singular_lambda", 6, per_slot(L.LAMBDA)),
-            ("singular_d_s", 6, per_slot(L.D_S)),
+            ("singular_types", 6, slots(lambda d: d.kind)),
+            ("singular_sigma", 6, slots(lambda d: d.sigma)),
+            ("singular_lambda", 6, slots(lambda d: d.lam)),
+            ("singular_d_s", 6, slots(lambda d: d.d_s)),
+            ("singular_weights", 6, weight),
             (
                 "singular_directions",
                 NUM_TASK_DIRECTIONS * 6,
-                lambda c, o: o.SetFromVector(L.slot_directions(self._stored(c))),
+                lambda c, o: o.SetFromVector(
+                    slot_directions(self._tick.Eval(c).classification.directions)
+                ),
             ),
         ]
         self._vector_ports = {
             name: self.DeclareVectorOutputPort(
-                name, size, calc, prerequisites_of_calc=state_only
+                name, size, calc, prerequisites_of_calc=from_tick
             )
             for name, size, calc in vectors
         }
@@ -161,17 +191,8 @@ class SingularityClassifier(LeafSystem):
     def get_output_port_classification(self):
         return self._classification
 
-    def get_output_port_task_split(self):
-        return self._task_split
-
     def get_output_port_in_neighbourhood(self):
         return self._vector_ports["in_neighbourhood"]
-
-    def get_output_port_singular_values(self):
-        return self._vector_ports["singular_values"]
-
-    def get_output_port_lambda_per_direction(self):
-        return self._vector_ports["lambda_per_direction"]
 
     def get_output_port_singular_types(self):
         return self._vector_ports["singular_types"]
@@ -185,34 +206,24 @@ class SingularityClassifier(LeafSystem):
     def get_output_port_singular_d_s(self):
         return self._vector_ports["singular_d_s"]
 
+    def get_output_port_singular_weights(self):
+        return self._vector_ports["singular_weights"]
+
     def get_output_port_singular_directions(self):
         return self._vector_ports["singular_directions"]
 
-    @property
-    def layout(self) -> ClassificationLayout:
-        """How the classification is stored in this system's discrete state."""
-        return self._layout
+    def classification(self, context: Context) -> TickClassification:
+        """This tick's classification in ``context`` (this system's)."""
+        return self._tick.Eval(context)
 
-    def _stored(self, context: Context) -> np.ndarray:
-        return context.get_discrete_state(self._state).value()
-
-    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+    def _calc_tick(self, context: Context, value: AbstractValue) -> None:
         rq = eval_robot_quantities(self._robot_quantities, context, self._n)
-        # The held classification through the output port: Drake caches its
-        # unpacking on the state, so the update and the output share it.
-        previous = self._classification.Eval(context)
-        result = classify_quantities(rq, self._params, previous.directions)
-        discrete_state.set_value(self._state, self._layout.pack(result))
-
-    def _calc_classification(self, context: Context, value: AbstractValue) -> None:
         value.set_value(
-            self._layout.unpack(self._stored(context), self._params.lambda_min)
+            classify_tick(
+                rq, self._params, self._weights, self._unpacked.Eval(context), self._dt
+            )
         )
 
-    def _calc_task_split(self, context: Context, value: AbstractValue) -> None:
-        c = self._classification.Eval(context)
-        if not c.directions:
-            value.set_value(None)
-            return
-        rq = eval_robot_quantities(self._robot_quantities, context, self._n)
-        value.set_value(task_split(c, rq.U, rq.J, rq.A_inv, rq.Lambda_inv))
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        memory = self._tick.Eval(context).memory()
+        discrete_state.set_value(self._memory, self._layout.pack(memory))

@@ -1,13 +1,16 @@
 """The Type 1 and Type 2 strategies (paper sections 2.2.2-2.2.3) as systems.
 
-Both read the same four inputs and hand a tuple of ``SjsTask`` (one velocity
-task in the singular joint space per singular direction of their type) to
-``OscTorque``.
+Both read the classification and the normal task command and hand
+``OscTorque`` one velocity task in the singular joint space (``SjsTask``)
+per singular direction that they have a share in: the outputs are tuples
+with one entry per corner of the ``TickClassification`` (in its order), each
+a tuple with one ``SjsTask`` or None per direction of that corner (None:
+the strategy has no share in it, or the corner has no share in the torque).
+A direction in the band around ``d_min`` gets both, blended by its Type 1
+share (``core.strategies.strategy_gamma``).
 """
 
 from __future__ import annotations
-
-import functools
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -18,17 +21,17 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from singularity_osc.core.classification import TYPE1, TYPE2, Classification
+from singularity_osc.core.classification_blend import TickClassification
 from singularity_osc.core.conventions import CONTROL_PERIOD
+from singularity_osc.core.singular_directions import NUM_TASK_DIRECTIONS
 from singularity_osc.core.strategies import (
-    SjsTask,
     Type1Params,
     Type2Params,
-    initial_type2_side,
-    type1_task,
+    blended_type1_task,
+    rotation_direction,
+    type2_side,
     type2_task,
 )
-from singularity_osc.core.task_split import TaskSplit
 from singularity_osc.core.validation import require_positive
 from singularity_osc.systems.validation import (
     eval_finite,
@@ -36,13 +39,10 @@ from singularity_osc.systems.validation import (
     eval_typed,
 )
 
-_SLOTS = 6
-
 
 class _StrategyBase(LeafSystem):
     """Ports shared by both strategies; subclasses compute the tasks."""
 
-    _kind: int
     _label: str
 
     def __init__(self, num_joints: int):
@@ -54,20 +54,16 @@ class _StrategyBase(LeafSystem):
         self._classification = self.DeclareAbstractInputPort(
             "classification", AbstractValue.Make(object())
         )
-        self._task_split = self.DeclareAbstractInputPort(
-            "task_split", AbstractValue.Make(object())
-        )
         self._task_command = self.DeclareVectorInputPort("task_command", 6)
 
     def _declare_outputs(self, extra_prerequisites=()):
         inputs = {
             self._robot_quantities.ticket(),
             self._classification.ticket(),
-            self._task_split.ticket(),
             self._task_command.ticket(),
             *extra_prerequisites,
         }
-        # One cache entry, so the tasks are computed once for all outputs.
+        # One cache entry, so that the tasks are computed once for all outputs.
         self._tasks_entry = self.DeclareCacheEntry(
             f"{self._label}_tasks",
             ValueProducer(
@@ -79,19 +75,19 @@ class _StrategyBase(LeafSystem):
         self._tasks = self.DeclareAbstractOutputPort(
             f"{self._label}_tasks",
             lambda: AbstractValue.Make(()),
-            lambda c, v: v.set_value(self._tasks_entry.Eval(c)),
+            lambda c, v: v.set_value(self._tasks_entry.Eval(c)[0]),
             prerequisites_of_calc=tasks_only,
         )
         self._active = self.DeclareVectorOutputPort(
             f"{self._label}_active",
-            _SLOTS,
-            lambda c, o: o.SetFromVector(self._per_slot(c, lambda t: 1.0)),
+            NUM_TASK_DIRECTIONS,
+            lambda c, o: o.SetFromVector(self._primary(c, share=True)),
             prerequisites_of_calc=tasks_only,
         )
         self._eta = self.DeclareVectorOutputPort(
             f"{self._label}_eta",
-            _SLOTS,
-            lambda c, o: o.SetFromVector(self._per_slot(c, lambda t: t.eta)),
+            NUM_TASK_DIRECTIONS,
+            lambda c, o: o.SetFromVector(self._primary(c, share=False)),
             prerequisites_of_calc=tasks_only,
         )
 
@@ -100,9 +96,6 @@ class _StrategyBase(LeafSystem):
 
     def get_input_port_classification(self):
         return self._classification
-
-    def get_input_port_task_split(self):
-        return self._task_split
 
     def get_input_port_task_command(self):
         return self._task_command
@@ -116,45 +109,48 @@ class _StrategyBase(LeafSystem):
     def get_output_port_eta(self):
         return self._eta
 
-    def _per_slot(self, context: Context, field) -> np.ndarray:
-        out = np.zeros(_SLOTS)
-        for t in self._tasks_entry.Eval(context):
-            out[t.slot] = field(t)
+    def _share(self, type1_share: float) -> float:
+        """This strategy's share of a direction's value."""
+        raise NotImplementedError
+
+    def _primary(self, context: Context, share: bool) -> np.ndarray:
+        """Per slot of the primary corner: this strategy's part of the
+        direction's command (weight x its share), or its eta."""
+        tasks, tick = self._tasks_entry.Eval(context)
+        out = np.zeros(NUM_TASK_DIRECTIONS)
+        if tick is None or not tasks:
+            return out
+        corner = tick.corners[tick.primary]
+        for i, (d, task) in enumerate(
+            zip(corner.directions, tasks[tick.primary], strict=True)
+        ):
+            if task is not None:
+                out[d.slot] = (
+                    corner.weights[i] * self._share(corner.type1_shares[i])
+                    if share
+                    else task.eta
+                )
         return out
 
     def _read(self, context: Context):
-        """The inputs, checked (every one, on every call, so that a bad input is
-        reported where it enters); None when no direction of this type exists.
-        """
         rq = eval_robot_quantities(self._robot_quantities, context, self._n)
         F_star = eval_finite(self._task_command, context)
-        classification, directions = self._directions(context)
-        if not directions:
-            return None
-        split = eval_typed(
-            self._task_split,
-            context,
-            TaskSplit,
-            "a TaskSplit when the classification has singular directions",
+        tick = eval_typed(
+            self._classification, context, TickClassification, "a TickClassification"
         )
-        return classification, directions, rq, split, F_star
-
-    def _directions(self, context: Context):
-        """The classification (checked) and its directions of this type."""
-        classification = eval_typed(
-            self._classification, context, Classification, "a Classification"
-        )
-        return classification, [
-            d for d in classification.directions if d.kind == self._kind
-        ]
+        return rq, F_star, tick
 
     def _calc_tasks_value(self, context: Context, value: AbstractValue) -> None:
-        value.set_value(self._compute_tasks(context))
+        rq, F_star, tick = self._read(context)
+        if not tick.in_neighbourhood:
+            value.set_value(((), tick))
+            return
+        value.set_value((self._compute_tasks(context, rq, F_star, tick), tick))
 
 
 class Type1Strategy(_StrategyBase):
     """Controls the singular value's rate along each Type 1 direction
-    (eqs. 15-18, ``core.strategies.type1_task``).
+    (eqs. 15-18, ``core.strategies.blended_type1_task``).
 
     .. pydrake_system::
 
@@ -162,7 +158,6 @@ class Type1Strategy(_StrategyBase):
         input_ports:
         - robot_quantities
         - classification
-        - task_split
         - task_command
         output_ports:
         - type1_tasks
@@ -171,46 +166,77 @@ class Type1Strategy(_StrategyBase):
 
     Ports:
         robot_quantities: abstract ``RobotQuantities``.
-        classification, task_split: abstract outputs of
+        classification: abstract ``TickClassification`` of
             ``SingularityClassifier``.
-        task_command: (6) the unit-mass task command F* ``[v; w]``.
-        type1_tasks: abstract tuple of ``SjsTask``, one per Type 1 direction.
-        type1_active: (6) per slot, 1.0 where a Type 1 task runs.
+        task_command: (6) the normal unit-mass task command F* ``[v; w]``
+            (``TaskCommand.task_command``: the task's intent, not the exit
+            command).
+        type1_tasks: abstract tuple (per corner) of tuples (per direction)
+            of ``SjsTask`` or None (module docstring).
+        type1_active: (6) per slot of the primary classification, the Type
+            1 strategy's part of the direction's command: its weight w times
+            its Type 1 share (0 where it has none).
         type1_eta: (6) per slot, the speed scale eta_i (eq. 17 / 18).
 
-    Stateless; every output has direct feedthrough from the four inputs.
+    Stateless; every output has direct feedthrough from the three inputs.
 
     Args:
         num_joints: n.
         params: ``Type1Params`` (speeds, blending, gain, crossing side).
+        q_lower, q_upper: [rad] (n) the joint limits, for
+            ``crossing_side = 0`` (the side with more headroom); required
+            then.
     """
 
-    _kind = TYPE1
     _label = "type1"
 
-    def __init__(self, num_joints: int, params: Type1Params | None = None):
+    def __init__(
+        self,
+        num_joints: int,
+        params: Type1Params | None = None,
+        q_lower=None,
+        q_upper=None,
+    ):
         super().__init__(num_joints)
         self._params = params if params is not None else Type1Params()
+        self._q_lower = self._q_upper = None
+        if q_lower is not None or q_upper is not None:
+            self._q_lower = _joint_vector("q_lower", q_lower, self._n)
+            self._q_upper = _joint_vector("q_upper", q_upper, self._n)
+            if not np.all(self._q_lower < self._q_upper):
+                raise ValueError("Type1Strategy: q_lower must be below q_upper")
+        elif self._params.crossing_side == 0:
+            raise ValueError(
+                "Type1Strategy: Type1Params.crossing_side = 0 needs the joint "
+                "limits q_lower and q_upper"
+            )
         self._declare_outputs()
 
-    def _compute_tasks(self, context: Context) -> tuple[SjsTask, ...]:
-        inputs = self._read(context)
-        if inputs is None:
-            return ()
-        classification, directions, rq, split, F_star = inputs
-        return tuple(
-            type1_task(
-                d,
-                F_star=F_star,
-                qd=rq.v,
-                A_inv=rq.A_inv,
-                N_ns=split.N_ns,
-                H=rq.H,
-                lambda_min=classification.lambda_min,
-                params=self._params,
-            )
-            for d in directions
-        )
+    def _share(self, type1_share: float) -> float:
+        return type1_share
+
+    def _compute_tasks(self, context, rq, F_star, tick):
+        out = []
+        for corner in tick.corners:
+            tasks = [None] * len(corner.directions)
+            if corner.share > 0.0:
+                for i, d in enumerate(corner.directions):
+                    if corner.type1_shares[i] > 0.0:
+                        tasks[i] = blended_type1_task(
+                            d,
+                            params=self._params,
+                            F_star=F_star,
+                            qd=rq.v,
+                            A_inv=rq.A_inv,
+                            N_ns=corner.split.N_ns,
+                            H=rq.H,
+                            lambda_min=corner.classification.lambda_min,
+                            q=rq.q,
+                            q_lower=self._q_lower,
+                            q_upper=self._q_upper,
+                        )
+            out.append(tuple(tasks))
+        return tuple(out)
 
 
 class Type2Strategy(_StrategyBase):
@@ -223,29 +249,28 @@ class Type2Strategy(_StrategyBase):
         input_ports:
         - robot_quantities
         - classification
-        - task_split
         - task_command
         output_ports:
         - type2_tasks
         - type2_active
         - type2_eta
 
-    Ports: as ``Type1Strategy`` (``type2_eta`` is the blend of eq. 19).
+    Ports: as ``Type1Strategy`` (``type2_active``: weight times the Type 2
+    share, ``1 -`` the Type 1 share; ``type2_eta``: the blend of eq. 19).
 
-    The side of each rotation (+-1 per slot) is discrete state: chosen when
-    the slot first holds a Type 2 direction (the sign of the induced joint
-    acceleration, i.e. of ``F*_s``), then kept while it stays Type 2, so that
-    the rotation does not reverse each time ``F*_s`` changes sign; cleared
-    when the slot empties. It is updated at ``control_period``; a slot that
-    became Type 2 since the last update uses the sign the update would pick.
+    The side of each rotation (+-1) continues last tick's rotation
+    (``core.strategies.type2_side``), so that it does not reverse each time
+    ``F*_s`` changes sign. The memory is discrete state: the sum over last
+    tick's Type 2 tasks of corner share x Type 2 share x side x unit rotation
+    direction (n), stored by a periodic update at ``control_period``; the
+    outputs of a tick read last tick's.
 
     Args:
         num_joints: n.
         params: ``Type2Params``.
-        control_period: [s] period of the side update.
+        control_period: [s] period of the memory update.
     """
 
-    _kind = TYPE2
     _label = "type2"
 
     def __init__(
@@ -257,47 +282,51 @@ class Type2Strategy(_StrategyBase):
         super().__init__(num_joints)
         require_positive("Type2Strategy", "control_period", control_period)
         self._params = params if params is not None else Type2Params()
-        self._side = self.DeclareDiscreteState(_SLOTS)
+        self._rotation = self.DeclareDiscreteState(self._n)
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
-        self._declare_outputs((self.discrete_state_ticket(self._side),))
-        self._side_port = self.DeclareStateOutputPort("type2_side", self._side)
+        self._declare_outputs((self.discrete_state_ticket(self._rotation),))
 
-    def get_output_port_side(self):
-        return self._side_port
+    def _share(self, type1_share: float) -> float:
+        return 1.0 - type1_share
 
-    def _sides(self, context: Context, directions, F_star) -> np.ndarray:
-        """The held side per slot, or the first side of a direction new to
-        its slot; ``F_star()`` gives the task command, called only then."""
-        stored = context.get_discrete_state(self._side).value()
-        sides = np.zeros(_SLOTS)
-        for d in directions:
-            s = stored[d.slot]
-            sides[d.slot] = s if s != 0 else initial_type2_side(d, F_star())
-        return sides
+    def _compute_tasks(self, context, rq, F_star, tick):
+        previous = context.get_discrete_state(self._rotation).value()
+        out = []
+        for corner in tick.corners:
+            tasks = [None] * len(corner.directions)
+            if corner.share > 0.0:
+                for i, d in enumerate(corner.directions):
+                    if corner.type1_shares[i] < 1.0:
+                        rotation = rotation_direction(d, rq.A_inv, corner.split.N_ns)
+                        tasks[i] = type2_task(
+                            d,
+                            F_star=F_star,
+                            qd=rq.v,
+                            rotation=rotation,
+                            side=type2_side(d, F_star, rotation, previous),
+                            params=self._params,
+                        )
+            out.append(tuple(tasks))
+        return tuple(out)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        # Reads the task command only when a slot needs a first side: the
-        # command depends on time (the desired trajectory), so reading it in
-        # the update phase would compute it once more per tick.
-        _, directions = self._directions(context)
-        F_star = functools.cache(lambda: eval_finite(self._task_command, context))
-        discrete_state.set_value(self._side, self._sides(context, directions, F_star))
+        tasks, tick = self._tasks_entry.Eval(context)
+        rotation = np.zeros(self._n)
+        for corner, corner_tasks in zip(tick.corners, tasks, strict=False):
+            for i, task in enumerate(corner_tasks):
+                if task is None:
+                    continue
+                rotation += (
+                    corner.share
+                    * (1.0 - corner.type1_shares[i])
+                    * task.side
+                    * task.rotation
+                )
+        discrete_state.set_value(self._rotation, rotation)
 
-    def _compute_tasks(self, context: Context) -> tuple[SjsTask, ...]:
-        inputs = self._read(context)
-        if inputs is None:
-            return ()
-        _, directions, rq, split, F_star = inputs
-        sides = self._sides(context, directions, lambda: F_star)
-        return tuple(
-            type2_task(
-                d,
-                F_star=F_star,
-                qd=rq.v,
-                A_inv=rq.A_inv,
-                N_ns=split.N_ns,
-                side=sides[d.slot],
-                params=self._params,
-            )
-            for d in directions
-        )
+
+def _joint_vector(name: str, value, n: int) -> np.ndarray:
+    x = np.asarray(value, dtype=float)
+    if x.shape != (n,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"Type1Strategy: {name} must be {n} finite numbers [rad]")
+    return x

@@ -25,7 +25,7 @@ class TorqueRateLimiter(LeafSystem):
         name: TorqueRateLimiter
         input_ports:
         - torque_command
-        - applied_actuation
+        - applied_actuation (optional)
         output_ports:
         - actuation
         - rate_limited
@@ -36,13 +36,15 @@ class TorqueRateLimiter(LeafSystem):
             discrete ``MultibodyPlant``'s ``get_net_actuation_output_port()``
             (it reports the actuation of its last step), as libfranka's
             ``limitRate`` uses the robot's last commanded torque.
+            Unconnected: this system's own output of the last tick.
         actuation: (n) [N m] the command, clamped to ``applied_actuation``
             +- ``max_rate * control_period``; the command itself at the first
             tick (the robot holds itself when a controller takes over).
         rate_limited: (n) 1.0 for each joint clamped at this tick, else 0.
 
-    Both outputs have direct feedthrough from both inputs. The only state is
-    whether the first tick is past (set by the periodic update).
+    Both outputs have direct feedthrough from both inputs. The state is
+    whether the first tick is past and the last output (set by the periodic
+    update).
 
     Args:
         max_rate: [N m/s] per joint (``RobotInfo.torque_rate_limit``).
@@ -62,12 +64,14 @@ class TorqueRateLimiter(LeafSystem):
         self._step = max_rate * control_period
         self._command = self.DeclareVectorInputPort("torque_command", n)
         self._applied = self.DeclareVectorInputPort("applied_actuation", n)
-        self._started = self.DeclareDiscreteState(1)
+        self._n = n
+        # [started, last output (n)]
+        self._state = self.DeclareDiscreteState(1 + n)
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
         tickets = {
             self._command.ticket(),
             self._applied.ticket(),
-            self.discrete_state_ticket(self._started),
+            self.discrete_state_ticket(self._state),
         }
         self._limited = self.DeclareCacheEntry(
             "limited",
@@ -108,11 +112,18 @@ class TorqueRateLimiter(LeafSystem):
 
     def _calc_limited(self, context: Context, value) -> None:
         command = eval_finite(self._command, context)
-        if context.get_discrete_state(self._started).value()[0] < 0.5:
+        state = context.get_discrete_state(self._state).value()
+        if state[0] < 0.5:
             value.set_value((command, np.zeros(len(command), dtype=bool)))
             return
-        applied = eval_finite(self._applied, context)
+        if self._applied.HasValue(context):
+            applied = eval_finite(self._applied, context)
+        else:
+            applied = state[1:]
         value.set_value(limit_rate(command, applied, self._step))
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        discrete_state.set_value(self._started, [1.0])
+        x = np.empty(1 + self._n)
+        x[0] = 1.0
+        x[1:] = self._limited.Eval(context)[0]
+        discrete_state.set_value(self._state, x)

@@ -8,10 +8,11 @@
 # outstretched-elbow Type 1 singularity), settles there with a steady-state
 # position error and retracts; joint 4 torque stays smooth with the strategy
 # and spikes without it.
-# Why these numbers (measured with singularity-osc simulate): with 2 s moves
-# (0.75 m/s peak) the plain OSC part outside the neighbourhood drives the joints
-# to 4-5 times their speed limits before the strategy takes over, and +Z 0.8 m
-# sends the arm through a reconfiguration with saturated torques on the way up.
+# Why these numbers: 0.8 m along X and Y and 0.6 m along Z put every goal
+# beyond the boundary (the paper's "outside the reachable workspace");
+# 4 s moves give a 0.3 m/s peak, well inside Franka's 1.7 m/s; the holds are
+# long enough to settle at the boundary and back home. The controller
+# parameters are the Panda's defaults (diagrams.controller).
 name: panda_type1
 description: Panda, Type 1 - straight-line goals outside the workspace in +X, +Y, -Y, +Z
 robot: panda
@@ -36,9 +37,3 @@ trajectory:
 - {type: hold, duration: 2.0}
 - {type: return, duration: 4.0}
 - {type: hold, duration: 2.0}
-controller_params:
-  # A wider neighbourhood than the default (0.01): the strategy takes over
-  # while the full-task inertia along the lost direction is still moderate
-  # (Lambda <= 1/lambda_min = 20), which keeps the switch of torque law small;
-  # degenerate singular values are grouped within 5 % of sigma_1.
-  classifier: {lambda_min: 0.05, degeneracy_gap: 0.05}

@@ -7,15 +7,18 @@
 # passing through the singularity and in and out of its neighbourhood.
 # Expected: accurate tracking once the strategy has rotated the singular
 # direction away; joint 5 torque smooth with the strategy, spiky without.
-# Why these numbers (measured with singularity-osc simulate):
-# - lambda_min 0.02: "axes137" also has a second weak direction
-#   (sigma_5 = 0.035, lambda_5 = 0.024); with lambda_min 0.05 it joins the
-#   singular set, shares the zero cluster with the Type 2 direction and the
-#   redundant-kernel rule (core/classification.py) then labels both Type 1.
+# Why these numbers:
 # - 0.1 m over 6 s (peak 0.1 m/s): near sigma ~ 0.03 a task speed of
-#   0.24 m/s (0.15 m over 4 s) needs joint speeds of about 8 rad/s.
+#   0.24 m/s (0.15 m over 4 s) needs joint speeds of about 8 rad/s, which
+#   the constraint layer would slow.
+# - axes137 is the only Type 2 family inside the Panda's joint limits we
+#   found; its q4 = -0.2256 rad is fixed by the geometry (models/panda.py:
+#   axes137_q4_q6), 0.156 rad from joint 4's upper limit, next to a second
+#   weak direction (sigma_5 = 0.035). q1, q3 and q7 change neither. The
+#   constraint layer keeps q4 off its limit.
 # - q_nominal axes137: the null-space posture task holds the start posture
 #   instead of pulling the arm toward "ready", far from it.
+# The controller parameters are the Panda's defaults (diagrams.controller).
 name: panda_type2
 description: Panda, Type 2 - a +-Y sinusoid from the axes-1-3-7 singularity
 robot: panda
@@ -27,5 +30,3 @@ paper_joint: 5
 trajectory:
 - {type: hold, duration: 0.5}
 - {type: sinusoid, amplitude: [0.0, 0.1, 0.0], period: 6.0, cycles: 2}
-controller_params:
-  classifier: {lambda_min: 0.02, degeneracy_gap: 0.05}

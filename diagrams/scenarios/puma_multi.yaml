@@ -12,6 +12,7 @@
 # joint-5 axis at the start), both in 2 s (minimum jerk), then held for 4 s.
 # Expected: both directions classified, both strategies active, orientation
 # error to 0 and a steady-state position error at the workspace boundary.
+# The controller parameters are the PUMA's defaults (diagrams.controller).
 name: puma_multi
 description: PUMA 560, Type 1 + Type 2 - a goal pose from the elbow-and-wrist double singularity
 robot: puma560
@@ -27,15 +28,3 @@ trajectory:
   rotation_angle: 0.4
   duration: 2.0
 - {type: hold, duration: 6.0}
-controller_params:
-  # lambda_min 0.05 (default 0.01): with 0.01 the elbow direction leaves and
-  # re-enters the singular set while the wrist's stays in it, and each
-  # re-entry switches its control from the full-task law, whose inertia there
-  # is up to 1/lambda_min = 100, to the strategy: a 148 N m step on joint 2
-  # (measured). Degenerate singular values are grouped within 5 % of sigma_1.
-  classifier: {lambda_min: 0.05, degeneracy_gap: 0.05}
-  # A steeper Type 1 blend near the singularity (eq. 17, beta(1) = 30: the
-  # approach slows only very close to it) and a faster joint speed along
-  # grad sigma: the orientation error converges only as the elbow reaches
-  # the lock, where the lost direction becomes a pure translation.
-  type1: {beta_lambda: 30.0, v_max: 1.0}

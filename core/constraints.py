@@ -1,0 +1,405 @@
+"""The constraint layer above the operational task (paper section 2, eq. 1).
+
+The paper's framework is constraint-consistent whole-body control: "a
+hierarchy of a constraint task (c) followed by a control task (t)". Here the
+constraint tasks are the joint velocity limits and the joint position limits
+(with an activation zone before each limit), and they sit above the task in
+every controller variant, so that ``paper``, ``plain`` and ``damped`` differ
+only in singularity handling.
+
+Formulation (joint accelerations). The controller below computes its desired
+joint acceleration ``qdd_0`` (the torque is ``Gamma = A qdd + b + g``, eq. 2).
+Each joint gets bounds ``lo_j <= qdd_j <= hi_j`` (``joint_acceleration_bounds``):
+
+- velocity: ``hi = k (v_safe - qd)``, ``lo = -k (v_safe + qd)``: a joint at
+  the bound approaches ``v_safe`` (a fraction of its limit) as a first-order
+  system of rate k, and never crosses it in discrete time while ``k dt < 1``;
+- position: the speed toward a limit is capped by a braking curve
+  ``v_cap(d)`` of the distance ``d`` to the stop point (the limit minus a
+  margin), ``hi = k (v_cap(d_upper) - qd)``, ``lo = -k (v_cap(d_lower) + qd)``;
+  ``v_cap`` is ``sqrt(2 a_b d)`` far from the stop point (braking at a_b) and
+  ``d / T_b`` near it (C1 at d = 0, negative beyond: it pushes back).
+
+The command actually applied is the joint acceleration closest to ``qdd_0``
+in the metric ``M = J^T W J + eps A + eps_tau A^T A`` that satisfies every bound
+(``constrained_acceleration``): a strictly convex QP with box constraints,
+solved exactly by a primal active-set method. Its solution is a continuous
+(Lipschitz) function of ``qdd_0``, of the bounds and of M, so the command
+stays continuous whenever a bound engages or releases: at onset the bound
+equals ``qdd_0`` and the correction is zero. It is the saturation-in-the-
+null-space idea (Flacco, De Luca, Khatib 2012): a joint that would violate
+its bound is held at it and the rest is re-solved with minimal disturbance of
+the task (``J Delta`` small), which for a redundant arm uses the null space
+first. A command the arm cannot follow is therefore slowed, not followed:
+the velocity bound holds whatever the task asks.
+
+Torque limits ``|A qdd + b + g| <= tau_max`` can join the same QP (then a
+general one, solved by the dual active-set method of Goldfarb and Idnani,
+``dual_qp``), so that the acceleration chosen is one the actuators produce;
+where the bounds and the torque limits have no common point (a joint too
+fast to brake within its torque), the torque rows are dropped and the
+torque is clipped afterwards, and the tick is reported.
+"""
+
+# No ``from __future__ import annotations``: the parameter dataclasses are
+# loaded from YAML by ``yaml_load_typed``, which needs real field types.
+
+import dataclasses
+
+import numpy as np
+
+from singularity_osc.core.validation import require_positive_fields
+
+_TINY = 1e-12
+
+
+@dataclasses.dataclass
+class JointLimitParams:
+    """Parameters of the joint-limit constraint tasks.
+
+    Attributes:
+        velocity_fraction: v_safe = this times each joint's velocity limit.
+        velocity_gain: [1/s] k of the velocity and position bounds (k dt must
+            be < 1; 20/s with dt = 1 ms).
+        position_margin: [rad] the stop point lies this far inside each limit.
+        braking_acceleration: [rad/s^2] a_b of the braking curve.
+        braking_time: [s] T_b, the time constant of the last approach.
+        activation_zone: [rad] distance to a limit within which a tick counts
+            as "inside the activation zone" (a metric only: the bound itself
+            is active wherever it binds).
+        task_weight_rotation: [m^2] weight of the rotational task rows in W
+            (translation rows weigh 1).
+        regularization: eps in ``M = J^T W J + eps A + eps_tau A^T A``.
+        torque_regularization: eps_tau: charges the torque change ``A Delta``
+            itself (a correction of 10 N m costs as much as 1 m/s^2 of task
+            acceleration at 0.01). Kept tiny: at 0.1 it biased the steady
+            state whenever a bound stayed active (reachable campaign goals
+            ended 1-4 mm off instead of < 1 mm).
+    """
+
+    velocity_fraction: float = 0.9
+    velocity_gain: float = 20.0
+    position_margin: float = 0.05
+    braking_acceleration: float = 2.0
+    braking_time: float = 0.1
+    activation_zone: float = 0.2
+    task_weight_rotation: float = 0.1
+    regularization: float = 1e-2
+    torque_regularization: float = 1e-4
+
+    def __post_init__(self):
+        require_positive_fields(self)
+        if self.velocity_fraction > 1:
+            raise ValueError("JointLimitParams.velocity_fraction must be <= 1")
+
+
+def braking_speed_cap(d, a_b: float, T_b: float):
+    """The largest speed toward a stop point at distance ``d`` [rad].
+
+    ``v_cap(d) = a_b T_b (sqrt(1 + 2 d / (a_b T_b^2)) - 1)`` for ``d >= 0``:
+    ``~ d / T_b`` for small d, ``~ sqrt(2 a_b d)`` (braking at a_b) for large
+    d; ``d / T_b`` for ``d < 0`` (past the stop point: move back). C1 at 0.
+    """
+    d = np.asarray(d, dtype=float)
+    c = a_b * T_b
+    pos = c * (np.sqrt(1.0 + 2.0 * np.maximum(d, 0.0) / (c * T_b)) - 1.0)
+    return np.where(d >= 0.0, pos, d / T_b)
+
+
+@dataclasses.dataclass(eq=False)
+class JointBounds:
+    """Per-joint acceleration bounds and which constraint set each.
+
+    Attributes:
+        lo, hi: [rad/s^2] (n).
+        position_binding: (n) bool, the position bound is tighter than the
+            velocity bound on the side toward which the joint is pushed.
+    """
+
+    lo: np.ndarray
+    hi: np.ndarray
+    position_binding_lo: np.ndarray
+    position_binding_hi: np.ndarray
+
+
+def joint_acceleration_bounds(
+    q: np.ndarray,
+    qd: np.ndarray,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    v_limit: np.ndarray,
+    params: JointLimitParams,
+) -> JointBounds:
+    """``lo <= qdd <= hi`` from the velocity and position limits (module doc).
+
+    Always feasible: ``hi - lo >= k (v_cap_up + v_cap_lo)`` is positive while
+    the joint range exceeds twice the margin, and ``hi_v - lo_v = 2 k v_safe``.
+    """
+    k = params.velocity_gain
+    v_safe = params.velocity_fraction * np.asarray(v_limit, dtype=float)
+    hi_v = k * (v_safe - qd)
+    lo_v = -k * (v_safe + qd)
+    d_up = (q_upper - params.position_margin) - q
+    d_lo = q - (q_lower + params.position_margin)
+    # Past a stop point the cap pushes back, at most at v_safe / 2.
+    cap_up = np.maximum(
+        braking_speed_cap(d_up, params.braking_acceleration, params.braking_time),
+        -0.5 * v_safe,
+    )
+    cap_lo = np.maximum(
+        braking_speed_cap(d_lo, params.braking_acceleration, params.braking_time),
+        -0.5 * v_safe,
+    )
+    hi_p = k * (cap_up - qd)
+    lo_p = -k * (cap_lo + qd)
+    hi = np.minimum(hi_v, hi_p)
+    lo = np.maximum(lo_v, lo_p)
+    # Both caps cannot be negative at once (range > 2 margins), so lo < hi;
+    # guard anyway: a crossing keeps the midpoint.
+    bad = lo > hi
+    if np.any(bad):
+        mid = 0.5 * (lo + hi)
+        lo = np.where(bad, mid, lo)
+        hi = np.where(bad, mid, hi)
+    return JointBounds(lo, hi, lo_p > lo_v, hi_p < hi_v)
+
+
+def task_metric(J: np.ndarray, A: np.ndarray, params: JointLimitParams) -> np.ndarray:
+    """``M = J^T W J + eps A + eps_tau A^T A``: what a change of joint
+    acceleration costs.
+
+    ``J Delta`` is the change of task acceleration it causes (W weighs
+    rotation against translation); ``eps A`` makes M positive definite and
+    charges null-space changes by their kinetic metric; ``eps_tau A^T A``
+    charges the torque change ``A Delta`` itself, which bounds how fast the
+    torque can move when the active set changes.
+    """
+    w = np.array([1.0, 1.0, 1.0] + [params.task_weight_rotation] * 3)
+    M = (
+        J.T @ (w[:, None] * J)
+        + params.regularization * A
+        + params.torque_regularization * (A.T @ A)
+    )
+    return 0.5 * (M + M.T)
+
+
+def box_qp(
+    M: np.ndarray,
+    x0: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    max_iterations: int = 100,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``argmin (x - x0)^T M (x - x0)`` s.t. ``lo <= x <= hi``, exactly.
+
+    Primal active-set method (Nocedal and Wright, Algorithm 16.3) from the
+    feasible point ``clip(x0, lo, hi)``; M symmetric positive definite. The
+    minimiser is unique, and a continuous function of (M, x0, lo, hi).
+
+    Returns:
+        (x, active) with active[j] = -1 / 0 / +1 for a joint at its lower
+        bound / free / at its upper bound.
+    """
+    x = np.clip(x0, lo, hi)
+    active = np.where(x0 < lo, -1, np.where(x0 > hi, 1, 0))
+    if not np.any(active):
+        return x, active
+    for _ in range(max_iterations):
+        free = active == 0
+        # Minimiser with the active joints fixed at their bounds.
+        target = x.copy()
+        if np.any(free):
+            Mff = M[np.ix_(free, free)]
+            rhs = M[free] @ x0 - M[np.ix_(free, ~free)] @ x[~free]
+            target[free] = np.linalg.solve(Mff, rhs)
+        p = target - x
+        if np.max(np.abs(p)) <= 1e-12 * (1.0 + np.max(np.abs(x))):
+            g = M @ (x - x0)  # gradient of the objective / 2
+            # KKT: at an upper bound g <= 0, at a lower bound g >= 0.
+            wrong = np.where(active > 0, g, np.where(active < 0, -g, -np.inf))
+            j = int(np.argmax(wrong))
+            if wrong[j] <= 1e-12 * (1.0 + np.max(np.abs(g))):
+                return x, active
+            active[j] = 0
+            continue
+        # Longest step toward the target that stays feasible.
+        alpha, block, side = 1.0, -1, 0
+        for j in np.flatnonzero(free):
+            if p[j] > _TINY:
+                a = (hi[j] - x[j]) / p[j]
+                if a < alpha:
+                    alpha, block, side = a, j, 1
+            elif p[j] < -_TINY:
+                a = (lo[j] - x[j]) / p[j]
+                if a < alpha:
+                    alpha, block, side = a, j, -1
+        x = x + max(alpha, 0.0) * p
+        if block >= 0:
+            x[block] = hi[block] if side > 0 else lo[block]
+            active[block] = side
+    return x, active  # pragma: no cover - n <= 7 converges in a few steps
+
+
+def dual_qp(
+    G: np.ndarray,
+    x0: np.ndarray,
+    C: np.ndarray,
+    b: np.ndarray,
+    max_iterations: int = 200,
+) -> tuple[np.ndarray, list[int], bool]:
+    """``argmin (x - x0)^T G (x - x0)`` s.t. ``C x >= b``, exactly.
+
+    The dual active-set method of Goldfarb and Idnani (1983): it starts at
+    the unconstrained minimiser ``x0`` and adds the most violated constraint,
+    taking full or partial steps (dropping a constraint whose multiplier
+    would turn negative) so that the dual objective increases monotonically;
+    it cannot cycle. This is the "clamp the violating joints and re-solve the
+    rest with minimal disturbance" iteration of saturation in the null space,
+    made exact. Dense and recomputed each step (n <= 7, a few constraints).
+
+    Args:
+        G: symmetric positive definite (n x n).
+        x0: the unconstrained minimiser (n).
+        C: (m x n) constraint normals; b: (m).
+
+    Returns:
+        (x, active set, feasible): ``feasible`` is False when the
+        constraints have no common point (x is then the last iterate).
+    """
+    G_inv = np.linalg.inv(G)
+    G_inv = 0.5 * (G_inv + G_inv.T)
+    x = np.array(x0, dtype=float)
+    active: list[int] = []
+    u = np.zeros(0)
+    scale = np.maximum(np.linalg.norm(C, axis=1), _TINY)
+    for _ in range(max_iterations):
+        s = (C @ x - b) / scale
+        if active:
+            s[active] = np.inf
+        p = int(np.argmin(s))
+        if s[p] >= -1e-10:
+            return x, active, True
+        n_p = C[p]
+        u_plus = np.append(u, 0.0)
+        while True:
+            if active:
+                N = C[active].T  # n x q
+                GN = G_inv @ N
+                S = N.T @ GN
+                N_star = np.linalg.solve(S, GN.T)  # (N^T G^-1 N)^-1 N^T G^-1
+                z = G_inv @ n_p - GN @ (N_star @ n_p)
+                r = N_star @ n_p
+            else:
+                z = G_inv @ n_p
+                r = np.zeros(0)
+            # Partial step: the largest dual step before an active
+            # multiplier reaches zero.
+            t1, k = np.inf, -1
+            for j in range(len(active)):
+                if r[j] > 1e-12:
+                    tj = u_plus[j] / r[j]
+                    if tj < t1:
+                        t1, k = tj, j
+            zn = float(z @ n_p)
+            t2 = (
+                -float(n_p @ x - b[p]) / zn if zn > 1e-12 * float(n_p @ n_p) else np.inf
+            )
+            t = min(t1, t2)
+            if not np.isfinite(t):
+                return x, active, False  # infeasible
+            if np.isinf(t2):  # dependent on the active set: dual step only
+                u_plus[:-1] -= t * r
+                u_plus[-1] += t
+                del active[k]
+                u_plus = np.delete(u_plus, k)
+                continue
+            x = x + t * z
+            u_plus[:-1] -= t * r
+            u_plus[-1] += t
+            if t == t2:
+                active.append(p)
+                u = u_plus
+                break
+            del active[k]
+            u_plus = np.delete(u_plus, k)
+    return x, active, False  # pragma: no cover
+
+
+@dataclasses.dataclass(eq=False)
+class ConstraintResult:
+    """What the constraint layer did at one tick.
+
+    Attributes:
+        qdd: [rad/s^2] (n) the constrained joint acceleration.
+        active: (n) -1 / 0 / +1 per joint (lower bound / free / upper bound).
+        position_active: (n) bool, the active bound is a position bound.
+        torque_active: (n) bool, the joint's torque limit is active.
+        feasible: False when the bounds and torque limits had no common
+            point (then the torque rows were dropped and the torque is
+            clipped afterwards).
+        bounds: the ``JointBounds``.
+    """
+
+    qdd: np.ndarray
+    active: np.ndarray
+    position_active: np.ndarray
+    torque_active: np.ndarray
+    feasible: bool
+    bounds: JointBounds
+
+
+def constrained_acceleration(
+    qdd_0: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    J: np.ndarray,
+    A: np.ndarray,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    v_limit: np.ndarray,
+    params: JointLimitParams,
+    bias: np.ndarray | None = None,
+    torque_limit: np.ndarray | None = None,
+) -> ConstraintResult:
+    """The joint-limit constraint tasks applied to the desired ``qdd_0``.
+
+    With ``bias`` (= b + g) and ``torque_limit``, the torque limits
+    ``|A qdd + bias| <= torque_limit`` are constraints of the same QP, so the
+    acceleration chosen is one the actuators can produce.
+    """
+    n = len(qdd_0)
+    bounds = joint_acceleration_bounds(q, qd, q_lower, q_upper, v_limit, params)
+    lo, hi = bounds.lo, bounds.hi
+    use_torque = bias is not None and torque_limit is not None
+    inside = np.all(qdd_0 >= lo) and np.all(qdd_0 <= hi)
+    if inside and use_torque:
+        tau = A @ qdd_0 + bias
+        inside = bool(np.all(np.abs(tau) <= torque_limit))
+    zeros = np.zeros(n, dtype=bool)
+    if inside:
+        return ConstraintResult(
+            qdd_0.copy(), np.zeros(n, dtype=int), zeros, zeros, True, bounds
+        )
+    M = task_metric(J, A, params)
+    eye = np.eye(n)
+    feasible = True
+    torque_active = zeros
+    if use_torque:
+        C = np.vstack([eye, -eye, -A, A])
+        b_ = np.concatenate([lo, -hi, bias - torque_limit, -torque_limit - bias])
+        qdd, act, feasible = dual_qp(M, qdd_0, C, b_)
+        if feasible:
+            act = np.array(act, dtype=int)
+            active = np.zeros(n, dtype=int)
+            active[act[act < n]] = -1
+            active[act[(act >= n) & (act < 2 * n)] - n] = 1
+            torque_active = np.zeros(n, dtype=bool)
+            torque_active[act[act >= 2 * n] % n] = True
+    if not use_torque or not feasible:
+        qdd, active = box_qp(M, qdd_0, lo, hi)
+    position_active = ((active > 0) & bounds.position_binding_hi) | (
+        (active < 0) & bounds.position_binding_lo
+    )
+    return ConstraintResult(
+        qdd, active, position_active, torque_active, feasible, bounds
+    )

@@ -1,0 +1,188 @@
+"""The constraint layer above the task (paper section 2, eq. 1): joint
+velocity, position and torque limits, as a system of its own."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, LeafSystem, ValueProducer
+
+from singularity_osc.core.constraints import JointLimitParams, constrained_acceleration
+from singularity_osc.systems.validation import eval_finite, eval_robot_quantities
+
+
+def _positive_vector(name: str, value, n: int | None = None) -> np.ndarray:
+    x = np.asarray(value, dtype=float)
+    if x.ndim != 1 or (n is not None and len(x) != n):
+        raise ValueError(f"JointLimits: {name} must be a vector of {n or 'n'} values")
+    if not np.all(np.isfinite(x) & (x > 0)):
+        raise ValueError(f"JointLimits: {name} must be positive, got {x.tolist()}")
+    return x
+
+
+class JointLimits(LeafSystem):
+    """Keeps a torque command inside the joint velocity, position and torque
+    limits, changing the task as little as it can (``core.constraints``).
+
+    The constraint tasks sit above the operational task, as the paper's
+    framework puts them (a hierarchy of a constraint task followed by a
+    control task, eq. 1), and in every controller variant. The command is
+    turned into the joint acceleration it asks for, ``qdd_0 = A^-1 (tau -
+    b - g)``; the acceleration applied is the closest one to it, in the task
+    metric, that satisfies each joint's velocity bound (the joint approaches
+    ``velocity_fraction`` of its limit as a first-order system), its braking
+    bound toward each position limit, and the torque limits
+    (``constrained_acceleration``); the torque is ``A qdd + b + g``. A
+    command the arm cannot follow is slowed, not followed. A command already
+    inside every bound passes unchanged. If the bounds and the torque limits
+    have no common point, the torque is clipped to the limits and
+    ``torque_saturated`` says so.
+
+    .. pydrake_system::
+
+        name: JointLimits
+        input_ports:
+        - robot_quantities
+        - torque_command
+        output_ports:
+        - torque_command
+        - torque_saturated
+        - joint_limit_active
+        - position_limit_active
+
+    Ports:
+        robot_quantities: abstract ``RobotQuantities`` (q, v, J, A, b, g).
+        torque_command (input): (n) [N m] the task law's torque
+            (``OscTorque``).
+        torque_command (output): (n) [N m] the constrained torque, within
+            the torque limits.
+        torque_saturated: (1) 1.0 when the torque had to be clipped.
+        joint_limit_active: (n) -1 / 0 / +1: the joint's lower / no / upper
+            acceleration bound is active.
+        position_limit_active: (n) 1.0 where the active bound comes from a
+            position limit (the joint is braking toward it).
+
+    Stateless; every output has direct feedthrough from both inputs.
+
+    Args:
+        q_lower, q_upper: [rad] (n) position limits.
+        v_limit: [rad/s] (n) velocity limits.
+        torque_limit: [N m] (n) effort limits.
+        params: ``JointLimitParams``.
+    """
+
+    def __init__(
+        self,
+        q_lower,
+        q_upper,
+        v_limit,
+        torque_limit,
+        params: JointLimitParams | None = None,
+    ):
+        super().__init__()
+        self._params = params if params is not None else JointLimitParams()
+        if not isinstance(self._params, JointLimitParams):
+            raise ValueError("JointLimits: params must be JointLimitParams")
+        self._v_limit = _positive_vector("v_limit", v_limit)
+        n = len(self._v_limit)
+        self._n = n
+        self._torque_limit = _positive_vector("torque_limit", torque_limit, n)
+        self._q_lower = np.asarray(q_lower, dtype=float)
+        self._q_upper = np.asarray(q_upper, dtype=float)
+        if (
+            self._q_lower.shape != (n,)
+            or self._q_upper.shape != (n,)
+            or not np.all(np.isfinite(self._q_lower) & np.isfinite(self._q_upper))
+        ):
+            raise ValueError(f"JointLimits: q_lower and q_upper must be {n} numbers")
+        if not np.all(self._q_upper - self._q_lower > 2 * self._params.position_margin):
+            raise ValueError(
+                "JointLimits: each joint's range must exceed twice "
+                "JointLimitParams.position_margin"
+            )
+        self._robot_quantities = self.DeclareAbstractInputPort(
+            "robot_quantities", AbstractValue.Make(object())
+        )
+        self._command = self.DeclareVectorInputPort("torque_command", n)
+        self._result = self.DeclareCacheEntry(
+            "constrained",
+            ValueProducer(
+                allocate=AbstractValue.Make(object()).Clone, calc=self._calc_result
+            ),
+            prerequisites_of_calc={
+                self._robot_quantities.ticket(),
+                self._command.ticket(),
+            },
+        )
+        from_result = {self._result.ticket()}
+        outputs = (
+            ("torque_command", n, 0),
+            ("torque_saturated", 1, 1),
+            ("joint_limit_active", n, 2),
+            ("position_limit_active", n, 3),
+        )
+        self._outputs = {
+            name: self.DeclareVectorOutputPort(
+                name,
+                size,
+                lambda c, o, i=i: o.SetFromVector(self._result.Eval(c)[i]),
+                prerequisites_of_calc=from_result,
+            )
+            for name, size, i in outputs
+        }
+
+    @property
+    def params(self) -> JointLimitParams:
+        return self._params
+
+    def get_input_port_robot_quantities(self):
+        return self._robot_quantities
+
+    def get_input_port_torque_command(self):
+        return self._command
+
+    def get_output_port_torque_command(self):
+        return self._outputs["torque_command"]
+
+    def get_output_port_torque_saturated(self):
+        return self._outputs["torque_saturated"]
+
+    def get_output_port_joint_limit_active(self):
+        return self._outputs["joint_limit_active"]
+
+    def get_output_port_position_limit_active(self):
+        return self._outputs["position_limit_active"]
+
+    def _calc_result(self, context: Context, value: AbstractValue) -> None:
+        rq = eval_robot_quantities(self._robot_quantities, context, self._n)
+        tau_0 = eval_finite(self._command, context)
+        bias = rq.b + rq.g
+        result = constrained_acceleration(
+            rq.A_inv @ (tau_0 - bias),
+            rq.q,
+            rq.v,
+            rq.J,
+            rq.A,
+            self._q_lower,
+            self._q_upper,
+            self._v_limit,
+            self._params,
+            bias=bias,
+            torque_limit=self._torque_limit,
+        )
+        if result.feasible and not np.any(result.active | result.torque_active):
+            tau = tau_0  # inside every bound: unchanged
+        else:
+            tau = rq.A @ result.qdd + bias
+        # The QP meets the torque limits to round-off; clipping beyond that
+        # (an infeasible tick) is what torque_saturated reports.
+        saturated = np.any(np.abs(tau) > self._torque_limit * (1.0 + 1e-9))
+        clipped = np.clip(tau, -self._torque_limit, self._torque_limit)
+        value.set_value(
+            (
+                clipped,
+                np.array([float(saturated)]),
+                result.active.astype(float),
+                result.position_active.astype(float),
+            )
+        )

@@ -48,10 +48,14 @@ from singularity_osc.bench.timing import (
     leaf_system_classes,
 )
 from singularity_osc.core.classification import Classification
+from singularity_osc.core.classification_blend import ClassifierMemory
 from singularity_osc.core.kinematics import gravity_torque
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.diagrams.closed_loop import ClosedLoop, MakeClosedLoop
-from singularity_osc.diagrams.controller import MakeController
+from singularity_osc.diagrams.controller import (
+    MakeController,
+    default_controller_params,
+)
 from singularity_osc.diagrams.scenarios import Scenario, TrajectorySegment
 from singularity_osc.models import BenchPose, get_robot_spec, make_robot_plant
 from singularity_osc.systems.singularity_classifier import SingularityClassifier
@@ -63,11 +67,12 @@ CONTROLLER_VARIANTS = ("paper", "plain", "damped")
 SYSTEMS = (
     "robot_model",
     "singularity_classifier",
-    "task_control",
-    "exit_transition",
+    "task_command",
     "type1_strategy",
     "type2_strategy",
     "osc_torque",
+    "joint_limits",
+    "torque_rate_limiter",
 )
 CHUNK = 10  # ticks per AdvanceTo in the scenario runs
 
@@ -84,17 +89,18 @@ def bench_pose(robot: str, pose: str) -> BenchPose:
 
 
 def classify_pose(robot: str, q: np.ndarray) -> Classification:
-    """What a ``SingularityClassifier`` with default parameters makes of q at
-    rest (one update from an empty state, as at initialization)."""
+    """What a ``SingularityClassifier`` with the robot's default parameters
+    makes of q at rest, without a previous tick (its primary
+    classification)."""
     plant, info = make_robot_plant(robot)
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
     rq = compute_robot_quantities(plant, context, info.task_frame)
-    dut = SingularityClassifier(info.num_joints)
+    params = default_controller_params(robot)
+    dut = SingularityClassifier(info.num_joints, params.classifier, params.weights)
     dut_context = dut.CreateDefaultContext()
     dut.get_input_port_robot_quantities().FixValue(dut_context, AbstractValue.Make(rq))
-    dut_context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(dut_context))
-    return dut.get_output_port_classification().Eval(dut_context)
+    return dut.get_output_port_classification().Eval(dut_context).classification
 
 
 def describe_classification(c: Classification) -> str:
@@ -115,7 +121,7 @@ class BenchLoop:
     loop: ClosedLoop
     simulator: Simulator
     probe: object | None
-    classifier_state: Callable[[], np.ndarray] | None  # paper only
+    classifier_state: Callable[[], ClassifierMemory] | None  # paper only
     period: float
 
 
@@ -155,7 +161,7 @@ def make_closed_loop(
 
         # Reads the held classification without evaluating any output.
         def classifier_state():
-            return classifier_context.get_discrete_state(0).value()
+            return classifier.memory(classifier_context)
 
     simulator.Initialize()
     period = scenario.controller_params.control_period
@@ -173,11 +179,11 @@ def _tick(t: float, period: float) -> int:
     return round(t / period)
 
 
-def _case_summary(states: list[np.ndarray], robot: str) -> str:
-    """How many ticks had singular directions, and how many at zero."""
-    layout = SingularityClassifier(len(get_robot_spec(robot).nominal_q)).layout
-    counts = [int(x[layout.COUNT]) for x in states]
-    at_zero = [bool(layout.slot_field(x, layout.AT_ZERO).any()) for x in states]
+def _case_summary(states: list[ClassifierMemory]) -> str:
+    """How many ticks had singular directions, and how many at zero (the
+    narrow classification's)."""
+    counts = [len(m.directions[0]) for m in states]
+    at_zero = [any(d.at_zero for d in m.directions[0]) for m in states]
     inside = sum(c > 0 for c in counts)
     text = f"in nbhd {100.0 * inside / len(states):.0f}%"
     if inside:
@@ -246,10 +252,10 @@ def measure_controller(
         for k in range(warm_up + 1, warm_up + ticks + 1):
             bench.simulator.AdvanceTo(k * bench.period)
             if bench.classifier_state is not None:
-                states.append(bench.classifier_state().copy())
+                states.append(bench.classifier_state())
     measured = range(warm_up, warm_up + ticks)
     timings = _controller_ticks(bench, timer.calls, measured, variant)
-    return ControllerRun(timings, _case_summary(states, robot) if states else "")
+    return ControllerRun(timings, _case_summary(states) if states else "")
 
 
 @dataclasses.dataclass
@@ -374,7 +380,7 @@ def measure_scenario(robot: str, duration: float | None = None) -> ScenarioRun:
         simulator.AdvanceTo(k * period)
         wall += clock() - t0
         cpu += cpu_clock() - c0
-        states.append(classifier_context.get_discrete_state(0).value().copy())
+        states.append(classifier.memory(classifier_context))
         if k == steps:
             break
     simulated = steps * period
@@ -383,5 +389,5 @@ def measure_scenario(robot: str, duration: float | None = None) -> ScenarioRun:
         simulated,
         wall * 1e-9,
         cpu * 1e-9,
-        _case_summary(states, robot),
+        _case_summary(states),
     )

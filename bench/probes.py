@@ -59,9 +59,9 @@ class ActuationProbe(LeafSystem):
 def ProbedController(controller: Diagram, X_WD: RigidTransform) -> Diagram:
     """``controller`` held at the constant goal ``X_WD`` (at rest; C++ sources,
     so that their cost is not timed), its ``actuation`` through an
-    ``ActuationProbe`` (subsystem ``"probe"``). Exports ``estimated_state``
-    and ``actuation``, as a controller of ``MakeClosedLoop``; the controller
-    is subsystem ``"controller"``."""
+    ``ActuationProbe`` (subsystem ``"probe"``). Exports ``estimated_state``,
+    ``applied_actuation`` and ``actuation``, as a controller of
+    ``MakeClosedLoop``; the controller is subsystem ``"controller"``."""
     builder = DiagramBuilder()
     inner = builder.AddNamedSystem("controller", controller)
     n = inner.GetOutputPort("actuation").size()
@@ -74,6 +74,7 @@ def ProbedController(controller: Diagram, X_WD: RigidTransform) -> Diagram:
     for name in ("desired_velocity", "desired_acceleration"):
         builder.Connect(zero.get_output_port(), inner.GetInputPort(name))
     builder.ExportInput(inner.GetInputPort("estimated_state"), "estimated_state")
+    builder.ExportInput(inner.GetInputPort("applied_actuation"), "applied_actuation")
     builder.Connect(inner.GetOutputPort("actuation"), probe.get_input_port())
     builder.ExportOutput(probe.get_output_port(), "actuation")
     diagram = builder.Build()

@@ -21,6 +21,7 @@ from singularity_osc.core.classification import (
 )
 from singularity_osc.core.conventions import JACOBIAN_ROWS
 from singularity_osc.core.robot_quantities import compute_robot_quantities
+from singularity_osc.diagrams.controller import default_controller_params
 from singularity_osc.models import make_robot_plant, robot_names
 
 
@@ -31,10 +32,12 @@ def add_parser(subparsers) -> None:
         description=(
             "Prints, for one configuration, the task pose, the singular values "
             "of the task Jacobian J (rows vx, vy, vz, wx, wy, wz in world), "
-            "the eigenvalues of Lambda^-1 = J A^-1 J^T, the inverse inertia "
-            "lambda_i along each left singular vector, the norm of the "
+            "the eigenvalues of Lambda^-1 = J A^-1 J^T (the neighbourhood test "
+            "compares them with lambda_min), the inverse inertia u_i^T "
+            "Lambda^-1 u_i along each left singular vector, the norm of the "
             "kinematic Hessian, and the singular directions with their type "
-            "(core.classification, no previous tick)."
+            "(core.classification with the robot's default parameters, no "
+            "previous tick)."
         ),
     )
     p.add_argument("--robot", required=True, help=f"one of {', '.join(robot_names())}")
@@ -54,28 +57,28 @@ def add_parser(subparsers) -> None:
     p.add_argument(
         "--hessian", action="store_true", help="include the Hessian (6 x n x n)"
     )
-    defaults = ClassifierParams()
     p.add_argument(
         "--lambda-min",
         metavar="L",
-        help=f"neighbourhood threshold on lambda_i (default {defaults.lambda_min:g})",
+        help="neighbourhood threshold on the eigenvalues of Lambda^-1 "
+        "(default: the robot's, RobotSpec.lambda_min)",
     )
     p.add_argument(
         "--d-min",
         metavar="D",
-        help=f"Type 2 when |d_s| <= D (default {defaults.d_min:g})",
+        help=f"Type 2 when |d_s| <= D (default {ClassifierParams().d_min:g})",
     )
     p.set_defaults(run=run)
 
 
-def classifier_params(args) -> ClassifierParams:
-    """The defaults, with ``--lambda-min`` and ``--d-min`` applied."""
+def classifier_params(args, robot: str) -> ClassifierParams:
+    """The robot's defaults, with ``--lambda-min`` and ``--d-min`` applied."""
     changes = {}
     if args.lambda_min is not None:
         changes["lambda_min"] = parse_positive(args.lambda_min, "--lambda-min")
     if args.d_min is not None:
         changes["d_min"] = parse_positive(args.d_min, "--d-min")
-    return dataclasses.replace(ClassifierParams(), **changes)
+    return dataclasses.replace(default_controller_params(robot).classifier, **changes)
 
 
 def classification_report(rq, params: ClassifierParams) -> tuple[list, dict]:
@@ -127,12 +130,15 @@ def inspect_configuration(
         "jacobian_rows": list(JACOBIAN_ROWS),
         "jacobian": rq.J.tolist(),
         "singular_values": rq.sigma.tolist(),
-        "lambda_inv_eigenvalues": np.linalg.eigvalsh(rq.Lambda_inv).tolist(),
-        "lambda_per_direction": rq.lambda_dir.tolist(),
+        "lambda_inv_eigenvalues": rq.eigenvalues.tolist(),
+        "inverse_inertia_per_direction": rq.lambda_dir.tolist(),
         "hessian_norm": float(np.linalg.norm(rq.H)),
     }
     report["singular"], report["params"] = classification_report(
-        rq, params if params is not None else ClassifierParams()
+        rq,
+        params
+        if params is not None
+        else default_controller_params(info.name).classifier,
     )
     if hessian:
         report["hessian_layout"] = "H[a][j][k] = dJ[a][j]/dq[k]"
@@ -150,7 +156,7 @@ def _print_text(r: dict) -> None:
     print(f"task quaternion (wxyz)   {fmt(r['task_quaternion_wxyz'])}")
     print(f"singular values of J     {fmt(r['singular_values'])}")
     print(f"eig(Lambda^-1)           {fmt(r['lambda_inv_eigenvalues'])}")
-    print(f"lambda_i (per u_i)       {fmt(r['lambda_per_direction'])}")
+    print(f"u_i^T Lambda^-1 u_i      {fmt(r['inverse_inertia_per_direction'])}")
     print(f"|H| (Frobenius)          {r['hessian_norm']:.6g}")
     p = r["params"]
     thresholds = f"lambda_min {p['lambda_min']:g}, d_min {p['d_min']:g}"
@@ -174,7 +180,7 @@ def run(args) -> int:
     tool = parse_numbers(args.tool, "--tool", count=3) if args.tool else None
     plant, info = make_robot_plant(robot, tool_offset=tool)
     q = parse_numbers(args.q, "--q", count=info.num_joints)
-    params = classifier_params(args)
+    params = classifier_params(args, robot)
     warn_outside_limits(info, q)
     report = inspect_configuration(plant, info, q, hessian=args.hessian, params=params)
     if args.json:

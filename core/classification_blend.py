@@ -34,7 +34,6 @@ from singularity_osc.core.classification import ClassifierParams, classify_quant
 from singularity_osc.core.singular_directions import (
     NUM_TASK_DIRECTIONS,
     Classification,
-    DirectionsLayout,
     SingularDirection,
 )
 from singularity_osc.core.strategy_weights import WeightParams, rank_weights, weight_of
@@ -196,10 +195,16 @@ class TickClassification:
         )
 
 
-@dataclasses.dataclass(eq=False)
+@dataclasses.dataclass(frozen=True, eq=False)
 class ClassifierMemory:
     """Last tick's directions per corner (``CORNERS`` order; empty for a
-    corner not computed) and rank weights (NaN: not singular)."""
+    corner not computed) and rank weights (NaN: not singular).
+
+    Immutable by contract (nothing writes into its arrays or directions), so
+    that a copy is the object itself: Drake copies a system's state at every
+    update, and deep copies of Python objects in abstract state would cost
+    more than the classification.
+    """
 
     directions: tuple[tuple[SingularDirection, ...], ...]
     rank_weights: np.ndarray
@@ -208,33 +213,11 @@ class ClassifierMemory:
     def empty(cls) -> ClassifierMemory:
         return cls(((),) * len(CORNERS), np.full(NUM_TASK_DIRECTIONS, np.nan))
 
+    def __copy__(self) -> ClassifierMemory:
+        return self
 
-class MemoryLayout:
-    """How a ``ClassifierMemory`` is stored in a flat vector: the rank weights
-    (6, NaN: not singular), then each corner's directions
-    (``DirectionsLayout``)."""
-
-    def __init__(self, num_joints: int):
-        self.directions = DirectionsLayout(num_joints)
-        self.size = NUM_TASK_DIRECTIONS + len(CORNERS) * self.directions.size
-
-    def pack(self, memory: ClassifierMemory) -> np.ndarray:
-        return np.concatenate(
-            [memory.rank_weights] + [self.directions.pack(d) for d in memory.directions]
-        )
-
-    def unpack(self, x: np.ndarray) -> ClassifierMemory:
-        size = self.directions.size
-        return ClassifierMemory(
-            tuple(
-                self.directions.unpack(x[NUM_TASK_DIRECTIONS + i * size :][:size])
-                for i in range(len(CORNERS))
-            ),
-            np.array(x[:NUM_TASK_DIRECTIONS]),
-        )
-
-    def initial(self) -> np.ndarray:
-        return self.pack(ClassifierMemory.empty())
+    def __deepcopy__(self, memo) -> ClassifierMemory:
+        return self
 
 
 def _corner(

@@ -1,10 +1,8 @@
-"""A classification's singular directions, and how the classifier stores them.
+"""A classification's singular directions.
 
 ``SingularDirection`` and ``Classification`` are what ``core.classification``
-returns; ``DirectionsLayout`` packs a tuple of directions into the flat
-vector that ``SingularityClassifier`` keeps as its memory (discrete state:
-Drake's vector state is cheap to copy, and a periodic discrete update runs
-in the same phase as a discrete plant's step) and unpacks it again.
+returns; ``per_slot`` and ``slot_directions`` lay them out by slot, as the
+classifier's vector outputs do.
 """
 
 from __future__ import annotations
@@ -78,66 +76,6 @@ class Classification:
     @property
     def in_neighbourhood(self) -> bool:
         return bool(self.directions)
-
-
-class DirectionsLayout:
-    """How a tuple of ``SingularDirection`` is stored in a flat vector (the
-    classifier's discrete state: Drake's vector state is cheap to copy).
-
-    One record per slot, ``[active, kind, sigma, lambda, d_s, degenerate,
-    at_zero, lam_dir, u (6), v (n), grad_sigma (n)]``.
-
-    Args:
-        num_joints: n, the robot's number of joints.
-    """
-
-    SCALARS = 8
-
-    def __init__(self, num_joints: int):
-        self.n = num_joints
-        self.record = self.SCALARS + 6 + 2 * num_joints
-        self.size = NUM_TASK_DIRECTIONS * self.record
-
-    def pack(self, directions) -> np.ndarray:
-        x = np.zeros(self.size)
-        r0 = self.SCALARS
-        for d in directions:
-            r = x[d.slot * self.record :][: self.record]
-            r[:r0] = (
-                1.0,
-                d.kind,
-                d.sigma,
-                d.lam,
-                d.d_s,
-                d.degenerate,
-                d.at_zero,
-                d.lam_dir,
-            )
-            r[r0 : r0 + 6] = d.u
-            r[r0 + 6 : r0 + 6 + self.n] = d.v
-            r[r0 + 6 + self.n :] = d.grad_sigma
-        return x
-
-    def unpack(self, x: np.ndarray) -> tuple[SingularDirection, ...]:
-        records = x.reshape(NUM_TASK_DIRECTIONS, self.record)
-        r0, n = self.SCALARS, self.n
-        return tuple(
-            SingularDirection(
-                slot=slot,
-                kind=int(r[1]),
-                sigma=float(r[2]),
-                lam=float(r[3]),
-                d_s=float(r[4]),
-                u=r[r0 : r0 + 6].copy(),
-                v=r[r0 + 6 : r0 + 6 + n].copy(),
-                grad_sigma=r[r0 + 6 + n :].copy(),
-                degenerate=bool(r[5]),
-                at_zero=bool(r[6]),
-                lam_dir=float(r[7]),
-            )
-            for slot, r in enumerate(records)
-            if r[0] == 1.0
-        )
 
 
 def per_slot(directions, field) -> np.ndarray:

@@ -4,11 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import (
-    Context,
-    DiscreteValues,
-    LeafSystem,
-)
+from pydrake.systems.framework import Context, LeafSystem, State
 
 from singularity_osc.core import osc
 from singularity_osc.core.classification_blend import TickClassification
@@ -71,8 +67,8 @@ class OscTorque(LeafSystem):
 
     ``torque_command`` has direct feedthrough from every input. State: the
     posture task's speed limit, ramped from 0 to ``posture_v_max`` at
-    ``posture_ramp`` by a periodic update at ``control_period`` (a start far
-    from the nominal posture does not step the torque).
+    ``posture_ramp`` by a periodic unrestricted update at ``control_period``
+    (a start far from the nominal posture does not step the torque).
 
     Args:
         num_joints: n.
@@ -121,7 +117,7 @@ class OscTorque(LeafSystem):
             "type2_tasks", AbstractValue.Make(())
         )
         self._posture_speed = self.DeclareDiscreteState(1)
-        self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(control_period, 0.0, self._update)
         inputs = [self._robot_quantities, self._task_command]
         if variant == "paper":
             inputs += [self._classification, self._type1, self._type2]
@@ -216,10 +212,9 @@ class OscTorque(LeafSystem):
             qdd = self._with_posture(rq, qdd, N, v_max)
         output.SetFromVector(rq.A @ qdd + rq.b + rq.g)
 
-    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+    def _update(self, context: Context, state: State) -> None:
         p = self._params
         v = context.get_discrete_state(self._posture_speed).value()[0]
-        discrete_state.set_value(
-            self._posture_speed,
-            [osc.ramped_speed(v, p.posture_v_max, p.posture_ramp, self._dt)],
+        state.get_mutable_discrete_state(self._posture_speed).SetFromVector(
+            [osc.ramped_speed(v, p.posture_v_max, p.posture_ramp, self._dt)]
         )

@@ -5,14 +5,14 @@ from __future__ import annotations
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
     Context,
-    DiscreteValues,
     LeafSystem,
+    State,
     ValueProducer,
 )
 
 from singularity_osc.core.classification import ClassifierParams
 from singularity_osc.core.classification_blend import (
-    MemoryLayout,
+    ClassifierMemory,
     TickClassification,
     classify_tick,
 )
@@ -67,15 +67,17 @@ class SingularityClassifier(LeafSystem):
 
     Every output has direct feedthrough from ``robot_quantities``: it is
     this tick's classification, computed once (one cache entry) from the
-    current quantities and the memory of last tick's (discrete state: each
-    corner's directions, for hysteresis, sign alignment, stable slots and
-    warm starts, and the rank weights). A periodic discrete update at
-    ``control_period`` stores the classification as the memory; it runs in
-    the same phase as a discrete plant's step, so the classification that
-    the torque of tick k uses is the one that tick k stores. To evaluate the
-    outputs for a fixed input, just evaluate them; to advance the memory,
-    apply the update (``context.SetDiscreteState(
-    dut.EvalUniquePeriodicDiscreteUpdate(context))``).
+    current quantities and the memory of last tick's (abstract state, a
+    ``ClassifierMemory``: each corner's directions, for hysteresis, sign
+    alignment, stable slots and warm starts, and the rank weights). A
+    periodic unrestricted update at ``control_period`` stores the
+    classification as the memory. It is unrestricted because a discrete
+    ``MultibodyPlant`` with sampled output ports (Drake's default) steps in
+    an unrestricted update too: both then see the state of tick k, so the
+    classification that the torque of tick k uses is the one that tick k
+    stores, computed once (a discrete update would see the plant's next
+    state and classify again). To evaluate the outputs for a fixed input,
+    just evaluate them; a ``Simulator`` of this system advances the memory.
 
     Args:
         num_joints: n, the robot's number of joints.
@@ -107,29 +109,20 @@ class SingularityClassifier(LeafSystem):
         require_positive("SingularityClassifier", "control_period", control_period)
         self._n = int(num_joints)
         self._dt = float(control_period)
-        self._layout = MemoryLayout(self._n)
         self._robot_quantities = self.DeclareAbstractInputPort(
             "robot_quantities", AbstractValue.Make(object())
         )
-        self._memory = self.DeclareDiscreteState(self._layout.initial())
-        self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
-        self._unpacked = self.DeclareCacheEntry(
-            "memory",
-            ValueProducer(
-                allocate=AbstractValue.Make(object()).Clone,
-                calc=lambda c, v: v.set_value(
-                    self._layout.unpack(c.get_discrete_state(self._memory).value())
-                ),
-            ),
-            prerequisites_of_calc={self.discrete_state_ticket(self._memory)},
+        self._memory = self.DeclareAbstractState(
+            AbstractValue.Make(ClassifierMemory.empty())
         )
+        self.DeclarePeriodicUnrestrictedUpdateEvent(control_period, 0.0, self._update)
         self._tick = self.DeclareCacheEntry(
             "tick",
             ValueProducer(
                 allocate=AbstractValue.Make(object()).Clone, calc=self._calc_tick
             ),
             prerequisites_of_calc={
-                self._unpacked.ticket(),
+                self.abstract_state_ticket(self._memory),
                 self._robot_quantities.ticket(),
             },
         )
@@ -216,14 +209,18 @@ class SingularityClassifier(LeafSystem):
         """This tick's classification in ``context`` (this system's)."""
         return self._tick.Eval(context)
 
+    def memory(self, context: Context) -> ClassifierMemory:
+        """The memory (last tick's classification) held in ``context``."""
+        return context.get_abstract_state(self._memory).get_value()
+
     def _calc_tick(self, context: Context, value: AbstractValue) -> None:
         rq = eval_robot_quantities(self._robot_quantities, context, self._n)
         value.set_value(
             classify_tick(
-                rq, self._params, self._weights, self._unpacked.Eval(context), self._dt
+                rq, self._params, self._weights, self.memory(context), self._dt
             )
         )
 
-    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+    def _update(self, context: Context, state: State) -> None:
         memory = self._tick.Eval(context).memory()
-        discrete_state.set_value(self._memory, self._layout.pack(memory))
+        state.get_mutable_abstract_state(self._memory).set_value(memory)

@@ -16,8 +16,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
     Context,
-    DiscreteValues,
     LeafSystem,
+    State,
     ValueProducer,
 )
 
@@ -262,8 +262,9 @@ class Type2Strategy(_StrategyBase):
     (``core.strategies.type2_side``), so that it does not reverse each time
     ``F*_s`` changes sign. The memory is discrete state: the sum over last
     tick's Type 2 tasks of corner share x Type 2 share x side x unit rotation
-    direction (n), stored by a periodic update at ``control_period``; the
-    outputs of a tick read last tick's.
+    direction (n), stored by a periodic unrestricted update at
+    ``control_period`` (in the phase of a discrete plant's step, see
+    ``SingularityClassifier``); the outputs of a tick read last tick's.
 
     Args:
         num_joints: n.
@@ -283,7 +284,7 @@ class Type2Strategy(_StrategyBase):
         require_positive("Type2Strategy", "control_period", control_period)
         self._params = params if params is not None else Type2Params()
         self._rotation = self.DeclareDiscreteState(self._n)
-        self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(control_period, 0.0, self._update)
         self._declare_outputs((self.discrete_state_ticket(self._rotation),))
 
     def _share(self, type1_share: float) -> float:
@@ -309,7 +310,7 @@ class Type2Strategy(_StrategyBase):
             out.append(tuple(tasks))
         return tuple(out)
 
-    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+    def _update(self, context: Context, state: State) -> None:
         tasks, tick = self._tasks_entry.Eval(context)
         rotation = np.zeros(self._n)
         for corner, corner_tasks in zip(tick.corners, tasks, strict=False):
@@ -322,7 +323,7 @@ class Type2Strategy(_StrategyBase):
                     * task.side
                     * task.rotation
                 )
-        discrete_state.set_value(self._rotation, rotation)
+        state.get_mutable_discrete_state(self._rotation).SetFromVector(rotation)
 
 
 def _joint_vector(name: str, value, n: int) -> np.ndarray:

@@ -8,9 +8,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import (
     Context,
-    DiscreteValues,
     InputPort,
     LeafSystem,
+    State,
     ValueProducer,
 )
 
@@ -97,9 +97,10 @@ class TaskCommand(LeafSystem):
     Every output has direct feedthrough from every input: the exits of this
     tick are last tick's (discrete state, up to six ``DirectionExit``)
     followed along the SVD columns, started or cancelled by this tick's
-    weights, and applied at once. A periodic discrete update at
-    ``control_period`` stores them, stepped by eq. (20) (the Delta t of the
-    ramp), for the next tick.
+    weights, and applied at once. A periodic unrestricted update at
+    ``control_period`` (in the phase of a discrete plant's step, see
+    ``SingularityClassifier``) stores them, stepped by eq. (20) (the Delta t
+    of the ramp), for the next tick.
 
     Args:
         gains: the task gains (also the exit law's).
@@ -132,7 +133,7 @@ class TaskCommand(LeafSystem):
             "classification", AbstractValue.Make(object())
         )
         self._exits = self.DeclareDiscreteState(np.zeros(_SIZE))
-        self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(control_period, 0.0, self._update)
         inputs = (
             self._robot_quantities,
             self._desired_pose,
@@ -225,5 +226,7 @@ class TaskCommand(LeafSystem):
         )
         value.set_value((F, F_exit, remaining))
 
-    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        discrete_state.set_value(self._exits, _pack(self._tick.Eval(context)[2]))
+    def _update(self, context: Context, state: State) -> None:
+        state.get_mutable_discrete_state(self._exits).SetFromVector(
+            _pack(self._tick.Eval(context)[2])
+        )

@@ -6,8 +6,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
     Context,
-    DiscreteValues,
     LeafSystem,
+    State,
     ValueProducer,
 )
 
@@ -43,8 +43,9 @@ class TorqueRateLimiter(LeafSystem):
         rate_limited: (n) 1.0 for each joint clamped at this tick, else 0.
 
     Both outputs have direct feedthrough from both inputs. The state is
-    whether the first tick is past and the last output (set by the periodic
-    update).
+    whether the first tick is past and the last output, set by a periodic
+    unrestricted update (in the phase of a discrete plant's step, see
+    ``SingularityClassifier``).
 
     Args:
         max_rate: [N m/s] per joint (``RobotInfo.torque_rate_limit``).
@@ -67,7 +68,7 @@ class TorqueRateLimiter(LeafSystem):
         self._n = n
         # [started, last output (n)]
         self._state = self.DeclareDiscreteState(1 + n)
-        self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(control_period, 0.0, self._update)
         tickets = {
             self._command.ticket(),
             self._applied.ticket(),
@@ -122,8 +123,8 @@ class TorqueRateLimiter(LeafSystem):
             applied = state[1:]
         value.set_value(limit_rate(command, applied, self._step))
 
-    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+    def _update(self, context: Context, state: State) -> None:
         x = np.empty(1 + self._n)
         x[0] = 1.0
         x[1:] = self._limited.Eval(context)[0]
-        discrete_state.set_value(self._state, x)
+        state.get_mutable_discrete_state(self._state).SetFromVector(x)

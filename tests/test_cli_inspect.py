@@ -35,7 +35,7 @@ def test_json_report_is_valid_and_consistent(capsys):
         "jacobian",
         "singular_values",
         "lambda_inv_eigenvalues",
-        "lambda_per_direction",
+        "inverse_inertia_per_direction",
     ):
         assert key in report
     assert report["jacobian_rows"] == ["vx", "vy", "vz", "wx", "wy", "wz"]
@@ -46,7 +46,7 @@ def test_json_report_is_valid_and_consistent(capsys):
     )
     # The elbow lock: one singular value and one lambda_i vanish.
     assert min(report["singular_values"]) < 1e-9
-    assert min(report["lambda_per_direction"]) < 1e-12
+    assert min(report["inverse_inertia_per_direction"]) < 1e-12
     assert "hessian" not in report
 
 

@@ -36,8 +36,13 @@ LOG_KEYS = (
     "q",
     "v",
     "torque",
-    "torque_unsaturated",
+    # r9-analysis shim: the lead replaces this with the new controller outputs
+    "torque_command",
+    "osc_torque",
     "torque_saturated",
+    "rate_limited",
+    "joint_limit_active",
+    "position_limit_active",
     "task_pose",
     "desired_pose",
     "singular_values",
@@ -47,6 +52,7 @@ LOG_KEYS = (
     "type1_active",
     "type2_active",
     "exit_mode",
+    "exit_count",  # r9-analysis shim (see above)
     "task_command",
     "position_error",
     "orientation_error",
@@ -209,12 +215,26 @@ def collect_log(loop: ClosedLoop, context: Context) -> dict[str, np.ndarray]:
         exit_mode = data("exit_state")[:, 0]
     else:
         type1, type2, exit_mode = zeros > 0, zeros > 0, zeros
+    # r9-analysis shim: the lead replaces this with the new controller outputs
+    # (no rate limiter nor constraint layer yet: the command is the applied
+    # actuation, nothing is rate limited or bound; exit_count is the paper's
+    # single exit mode, 0 or 1).
+    actuation = data("actuation")
+    no_joint = np.zeros_like(actuation)
+    shim = {
+        "torque_command": actuation,
+        "osc_torque": data("unsaturated_actuation"),
+        "rate_limited": no_joint,
+        "joint_limit_active": no_joint,
+        "position_limit_active": no_joint,
+        "exit_count": exit_mode,
+    }
     return {
         "time": t,
         "q": q,
         "v": v,
-        "torque": data("actuation"),
-        "torque_unsaturated": data("unsaturated_actuation"),
+        "torque": actuation,
+        **shim,
         "torque_saturated": data("torque_saturated")[:, 0],
         "task_pose": _pose_rows(task_poses),
         "desired_pose": _pose_rows(desired_poses),

@@ -251,9 +251,9 @@ def _print_table(s: dict) -> None:
             f"(trial {s['worst_torque_step_trial']})",
         ),
         (
-            "  worst with no joint clipped",
-            f"{_fmt(s['worst_unsaturated_torque_step'], ' N m/tick')} "
-            f"(trial {s['worst_unsaturated_torque_step_trial']})",
+            "  worst of the command (before the rate limiter)",
+            f"{_fmt(s['worst_command_step'], ' N m/tick')} "
+            f"(trial {s['worst_command_step_trial']})",
         ),
         (
             "  largest step of a run at",

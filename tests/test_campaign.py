@@ -211,7 +211,7 @@ def hand_trial(index, **overrides):
         "joints_at_limit": [],
         "velocity_limit_exceeded": False,
         "max_torque_step": 1.0,
-        "max_unsaturated_torque_step": 0.5,
+        "max_command_step": 0.5,
         "max_torque_step_event": "",
         "final_position_error": 0.001,
         "final_orientation_error": 0.01,
@@ -232,7 +232,7 @@ def test_aggregate_of_hand_made_trials():
             torque_limit_violation=True,
             max_torque_step=50.0,
             max_torque_step_event="entry",
-            max_unsaturated_torque_step=20.0,
+            max_command_step=20.0,
             final_position_error=0.9,  # unreachable: not a reachable error
             joints_at_limit=[4],
         ),
@@ -242,7 +242,7 @@ def test_aggregate_of_hand_made_trials():
             any_nan=True,
             error="RuntimeError: diverged",
             max_torque_step=math.nan,
-            max_unsaturated_torque_step=math.nan,
+            max_command_step=math.nan,
             final_position_error=math.nan,
             joint_limit_violation=True,
             verdict_changes=2,
@@ -258,8 +258,8 @@ def test_aggregate_of_hand_made_trials():
     assert s["joint_limit_violations"] == 1
     assert s["runs_at_joint_limit"] == 1
     assert s["worst_torque_step"] == 50.0 and s["worst_torque_step_trial"] == 1
-    assert s["worst_unsaturated_torque_step"] == 20.0
-    assert s["worst_unsaturated_torque_step_trial"] == 1
+    assert s["worst_command_step"] == 20.0
+    assert s["worst_command_step_trial"] == 1
     assert s["max_torque_step_events"]["entry"] == 1
     assert s["max_torque_step_events"][""] == 3
     assert s["worst_final_error_reachable"] == 0.02

@@ -62,12 +62,12 @@ def aggregate(robot: str, trials: Sequence[dict], **extra) -> dict:
     - ``runs_at_joint_limit``: runs with a joint within 1e-3 rad of a
       position limit at some tick; ``velocity_limit_exceeded_runs``: runs
       with a joint faster than its (unenforced) velocity limit;
-    - ``worst_unsaturated_torque_step`` [N m]: the same over the steps with
-      no joint clipped at either tick;
+    - ``worst_command_step`` [N m]: max over runs of ``max_command_step``,
+      the per-tick change of the command before the rate limiter;
     - ``max_torque_step_events``: event -> runs whose largest torque step
       happened at it (``_step_event``; ``""``: none of them);
     - ``worst_torque_step_trial``, ``worst_final_error_reachable_trial``,
-      ``worst_unsaturated_torque_step_trial``: the ``index`` of the trial
+      ``worst_command_step_trial``: the ``index`` of the trial
       with that worst value;
     - ``simulated_time_s``: the sum of the runs' durations.
 
@@ -105,12 +105,8 @@ def aggregate(robot: str, trials: Sequence[dict], **extra) -> dict:
             bool(t["velocity_limit_exceeded"]) for t in trials
         ),
         "worst_torque_step_trial": _argworst(trials, "max_torque_step"),
-        "worst_unsaturated_torque_step": _worst(
-            [t["max_unsaturated_torque_step"] for t in trials]
-        ),
-        "worst_unsaturated_torque_step_trial": _argworst(
-            trials, "max_unsaturated_torque_step"
-        ),
+        "worst_command_step": _worst([t["max_command_step"] for t in trials]),
+        "worst_command_step_trial": _argworst(trials, "max_command_step"),
         "max_torque_step_events": {
             event: sum(t["max_torque_step_event"] == event for t in trials)
             for event in ("entry", "exit", "types", "saturated", "")

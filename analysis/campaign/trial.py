@@ -43,7 +43,7 @@ _METRICS = (
     "max_torque_step_joint",
     "max_torque_step_time",
     "max_torque_step_event",
-    "max_unsaturated_torque_step",
+    "max_command_step",
     "max_joint_limit_excess",
     "joint_limit_violation",
     "joints_at_limit",

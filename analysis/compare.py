@@ -86,17 +86,20 @@ def _at_paper_joint(key: str) -> Callable[[dict], float | None]:
     return value
 
 
-def _velocity_ratio(s: dict) -> float | None:
-    """max_j peak |q-dot_j| / v_limit_j."""
-    peaks = _field(s, "peak_abs_joint_velocity")
-    limits = _field(s, "velocity_limit")
-    ratios = [
-        None if _number(p) is None or not _number(v) else _number(p) / _number(v)
-        for p, v in zip(peaks, limits, strict=True)
-    ]
-    return _peak(ratios)
+def _count(key: str) -> Callable[[dict], int | None]:
+    def value(s: dict) -> int | None:
+        x = _field(s, key)
+        return None if x is None else int(x)
+
+    return value
 
 
+# Smoothness is of the command before the torque-rate limiter
+# (``torque_command``); the paper joint's torque columns are of the applied
+# torque (the plotted one). Left out for width: the applied torque's largest
+# step over all joints (the limiter bounds it; the command's step is the
+# measure) and the peak joint speed in rad/s (its ratio to the limit is the
+# one that matters); both stay in summary.json.
 COLUMNS: tuple[Column, ...] = (
     Column("scenario", "scenario", "", lambda s: _field(s, "scenario")),
     Column("controller", "controller", "", lambda s: _field(s, "controller")),
@@ -120,30 +123,44 @@ COLUMNS: tuple[Column, ...] = (
     ),
     Column(
         "peak_torque_step_paper_joint_Nm_per_tick",
-        "peak torque step, paper joint [N m/tick]",
+        "peak applied torque step, paper joint [N m/tick]",
         "N m/tick",
         _scaled("peak_torque_step_paper_joint", 1.0),
         ".3f",
     ),
     Column(
-        "peak_torque_step_Nm_per_tick",
-        "peak torque step, all joints [N m/tick]",
+        "command_over_limit_ticks",
+        "command steps over rate limit [ticks]",
+        "ticks",
+        _count("command_over_limit_ticks"),
+        "d",
+    ),
+    Column(
+        "max_command_step_Nm_per_tick",
+        "max command step [N m/tick]",
         "N m/tick",
-        lambda s: _peak(_field(s, "peak_torque_step")),
+        _scaled("max_command_step", 1.0),
         ".3f",
     ),
     Column(
-        "peak_abs_joint_velocity_rad_per_s",
-        "peak abs joint velocity [rad/s]",
-        "rad/s",
-        lambda s: _peak(_field(s, "peak_abs_joint_velocity")),
+        "command_step_p999_Nm_per_tick",
+        "p99.9 command step [N m/tick]",
+        "N m/tick",
+        _scaled("command_step_p999_max", 1.0),
         ".3f",
+    ),
+    Column(
+        "rate_limited_ticks",
+        "rate-limited ticks [ticks]",
+        "ticks",
+        _count("rate_limited_ticks"),
+        "d",
     ),
     Column(
         "peak_joint_velocity_to_limit",
         "peak joint velocity / limit [-]",
         "-",
-        _velocity_ratio,
+        _scaled("max_velocity_ratio", 1.0),
         ".3f",
     ),
     Column(
@@ -152,6 +169,20 @@ COLUMNS: tuple[Column, ...] = (
         "%",
         _scaled("ticks_at_torque_limit_fraction", 100.0),
         ".1f",
+    ),
+    Column(
+        "activation_zone_ticks",
+        "ticks in activation zone [ticks]",
+        "ticks",
+        _count("activation_zone_ticks"),
+        "d",
+    ),
+    Column(
+        "at_limit_ticks",
+        "ticks at a joint limit [ticks]",
+        "ticks",
+        _count("at_limit_ticks"),
+        "d",
     ),
     Column(
         "position_error_rms_mm",
@@ -181,6 +212,21 @@ COLUMNS: tuple[Column, ...] = (
         _scaled("orientation_error_final", 1.0),
         ".4f",
     ),
+    Column(
+        "nonsingular_error_rms_inside_mm",
+        "non-singular error RMS, inside [mm]",
+        "mm",
+        _scaled("position_error_nonsingular_rms_inside", 1e3),
+        ".2f",
+    ),
+    Column(
+        "nonsingular_error_rms_exit_mm",
+        "non-singular error RMS, exit [mm]",
+        "mm",
+        _scaled("position_error_nonsingular_rms_exit", 1e3),
+        ".2f",
+    ),
+    Column("settle_time_s", "settle time [s]", "s", _scaled("settle_time", 1.0), ".3f"),
     Column(
         "time_in_neighbourhood_s",
         "time in neighbourhood [s]",

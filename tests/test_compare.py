@@ -21,15 +21,22 @@ def make_summary(scenario="puma_multi", controller="paper", **changes) -> dict:
         "duration": 6.0,
         "paper_joint": 3,
         "peak_abs_torque": [1.0, 52.5, 13.25, 0.5, 0.25, 0.75],
-        "peak_torque_step": [0.1, 19.5, 5.125, 0.2, 0.3, 0.4],
         "peak_torque_step_paper_joint": 5.125,
-        "peak_abs_joint_velocity": [0.1, 1.0, 1.2, 0.5, 0.2, 0.1],
-        "velocity_limit": [1.92, 1.51, 2.4, 5.34, 5.09, 5.74],
+        "command_over_limit_ticks": 7,
+        "max_command_step": 19.75,
+        "command_step_p999_max": 0.625,
+        "rate_limited_ticks": 3,
+        "max_velocity_ratio": 1.0 / 1.51,
         "ticks_at_torque_limit_fraction": 0.125,
+        "activation_zone_ticks": 120,
+        "at_limit_ticks": 0,
         "position_error_rms": 0.0123456,
         "position_error_final": 0.0042,
         "orientation_error_rms": 0.000412,
         "orientation_error_final": 0.00105,
+        "position_error_nonsingular_rms_inside": 0.0005,
+        "position_error_nonsingular_rms_exit": 0.00125,
+        "settle_time": 2.25,
         "time_in_neighbourhood": 2.5,
         "any_nan": False,
         "real_time_factor": 0.25,
@@ -69,15 +76,22 @@ def test_columns_have_units_in_their_headers():
     for expected in (
         "peak abs torque, paper joint [N m]",
         "peak abs torque, all joints [N m]",
-        "peak torque step, paper joint [N m/tick]",
-        "peak torque step, all joints [N m/tick]",
-        "peak abs joint velocity [rad/s]",
+        "peak applied torque step, paper joint [N m/tick]",
+        "command steps over rate limit [ticks]",
+        "max command step [N m/tick]",
+        "p99.9 command step [N m/tick]",
+        "rate-limited ticks [ticks]",
         "peak joint velocity / limit [-]",
         "ticks at torque limit [%]",
+        "ticks in activation zone [ticks]",
+        "ticks at a joint limit [ticks]",
         "position error RMS [mm]",
         "position error final [mm]",
         "orientation error RMS [rad]",
         "orientation error final [rad]",
+        "non-singular error RMS, inside [mm]",
+        "non-singular error RMS, exit [mm]",
+        "settle time [s]",
         "time in neighbourhood [s]",
         "NaN",
         "real-time factor [-]",
@@ -93,12 +107,17 @@ def test_values_are_read_from_the_summary():
     assert row["peak_abs_torque_paper_joint_Nm"] == 13.25  # joint 3, 1-based
     assert row["peak_abs_torque_Nm"] == 52.5
     assert row["peak_torque_step_paper_joint_Nm_per_tick"] == 5.125
-    assert row["peak_torque_step_Nm_per_tick"] == 19.5
-    assert row["peak_abs_joint_velocity_rad_per_s"] == 1.2
-    assert row["peak_joint_velocity_to_limit"] == pytest.approx(
-        1.0 / 1.51
-    )  # joint 2, not 3
+    assert row["command_over_limit_ticks"] == 7
+    assert row["max_command_step_Nm_per_tick"] == 19.75
+    assert row["command_step_p999_Nm_per_tick"] == 0.625
+    assert row["rate_limited_ticks"] == 3
+    assert row["peak_joint_velocity_to_limit"] == pytest.approx(1.0 / 1.51)
     assert row["ticks_at_torque_limit_percent"] == 12.5
+    assert row["activation_zone_ticks"] == 120
+    assert row["at_limit_ticks"] == 0
+    assert row["nonsingular_error_rms_inside_mm"] == pytest.approx(0.5)
+    assert row["nonsingular_error_rms_exit_mm"] == pytest.approx(1.25)
+    assert row["settle_time_s"] == 2.25
     assert row["position_error_rms_mm"] == pytest.approx(12.3456)
     assert row["position_error_final_mm"] == pytest.approx(4.2)
     assert row["orientation_error_rms_rad"] == 0.000412
@@ -149,6 +168,11 @@ def test_markdown_formatting():
     assert cells["peak_torque_step_paper_joint_Nm_per_tick"] == "5.125"
     assert cells["peak_joint_velocity_to_limit"] == "0.662"
     assert cells["ticks_at_torque_limit_percent"] == "12.5"
+    assert cells["command_over_limit_ticks"] == "7"
+    assert cells["max_command_step_Nm_per_tick"] == "19.750"
+    assert cells["command_step_p999_Nm_per_tick"] == "0.625"
+    assert cells["nonsingular_error_rms_inside_mm"] == "0.50"
+    assert cells["settle_time_s"] == "2.250"
     assert cells["position_error_rms_mm"] == "12.35"
     assert cells["orientation_error_final_rad"] == "0.0010"
     assert cells["any_nan"] == "no"
@@ -164,6 +188,8 @@ def test_nan_column_and_missing_values():
         peak_abs_torque=[1.0, None, 2.0, 0.5, 0.25, 0.75],
         position_error_final=None,
         real_time_factor=None,
+        settle_time=None,  # the run did not end within the tolerances
+        position_error_nonsingular_rms_inside=None,  # never inside
     )
     rows = dut.compare_table([make_summary(), bad])
     good_row, bad_row = rows
@@ -177,6 +203,8 @@ def test_nan_column_and_missing_values():
     assert cells["peak_abs_torque_Nm"] == dut.MISSING
     assert cells["position_error_final_mm"] == dut.MISSING
     assert cells["real_time_factor"] == dut.MISSING
+    assert cells["settle_time_s"] == dut.MISSING
+    assert cells["nonsingular_error_rms_inside_mm"] == dut.MISSING
     # Hand-made float NaN is missing too (never printed as a number).
     (row,) = dut.compare_table([make_summary(position_error_rms=float("nan"))])
     assert row["position_error_rms_mm"] is None
@@ -210,8 +238,8 @@ def test_csv_and_json_hold_the_table():
 
 def test_a_missing_summary_key_is_named():
     s = make_summary()
-    del s["peak_torque_step"]
-    with pytest.raises(ValueError, match="puma_multi \\(paper\\) has no 'peak_torque"):
+    del s["max_command_step"]
+    with pytest.raises(ValueError, match="puma_multi \\(paper\\) has no 'max_command"):
         dut.compare_table([s])
 
 
@@ -259,6 +287,15 @@ def test_compare_end_to_end(capsys, tmp_path):
             == summary["peak_torque_step_paper_joint"]
         )
         assert r["peak_abs_torque_Nm"] == max(summary["peak_abs_torque"])
+        assert r["max_command_step_Nm_per_tick"] == summary["max_command_step"]
+        assert r["command_step_p999_Nm_per_tick"] == max(summary["command_step_p999"])
+        assert r["command_over_limit_ticks"] == summary["command_over_limit_ticks"]
+        assert r["rate_limited_ticks"] == summary["rate_limited_ticks"]
+        peaks, limits = summary["peak_abs_joint_velocity"], summary["velocity_limit"]
+        ratios = [p / v for p, v in zip(peaks, limits, strict=True)]
+        assert r["peak_joint_velocity_to_limit"] == max(ratios)
+        assert r["activation_zone_ticks"] == summary["activation_zone_ticks"]
+        assert r["settle_time_s"] == summary["settle_time"]
         assert r["real_time_factor"] == summary["real_time_factor"]
         assert r["any_nan"] is False
     md_paper = dict(zip(header, body[0], strict=True))

@@ -1,22 +1,30 @@
 """``singularity-osc campaign``: many short random runs through singularities.
 
-Each trial starts the paper's controller at a random posture (30 % exactly
-singular) and moves it to a random goal pose (40 % unreachable) in 1 s, then
-holds it (1.5 s per run by default). Prints one table (or, with --json, one
-JSON object): runs, runs that crossed a singular neighbourhood, NaN runs,
-torque- and joint-limit violations, the worst per-tick torque change, the
-worst final error on reachable goals, and the classifier's verdict changes
-under SVD sign flips. Trials are reproducible from (--seed, index); they run
-in local worker processes, or on a Dask cluster with --dask-scheduler (needs
-the optional extra: pip install 'singularity-osc[dask]').
+Each trial starts the arm at rest at a random posture (30 % exactly
+singular) and moves it to a random goal pose (40 % unreachable) inside the
+robot's Cartesian speed limits in 1 s or more, then holds it (4 s per run by
+default); every trial runs with each controller of --controllers (default
+all three: paper, plain, damped), on the same task. Prints one table, a
+column per controller (or, with --json, one JSON object): runs that crossed
+a singular neighbourhood, NaN runs, torque- and joint-limit violations, runs
+over a velocity limit, runs where the torque-rate limiter engaged or the
+command stepped by more than the rate limit in one tick, runs that reach a
+position limit, reachable goals reached within 1 mm and 0.01 rad, the
+command's per-tick change (worst, median, mean p99.9), the mean settle
+time, the worst final error on reachable goals; and, once, the classifier's
+verdict changes under SVD sign flips (checked in the paper runs). Trials
+are reproducible from (--seed, index); they run in local worker processes,
+or on a Dask cluster with --dask-scheduler (needs the optional extra: pip
+install 'singularity-osc[dask]').
 
-A worker that dies costs only the trial it was running: it is run again on a
+A worker that dies costs only the run it was doing: it is run again on a
 fresh worker (--retries times locally; Dask's allowed-failures on a
 cluster), then recorded as lost with the reason. With --out (or --journal),
-every finished trial is written to a journal (FILE.trials.jsonl next to
+every finished run is written to a journal (FILE.trials.jsonl next to
 --out) as it finishes; Ctrl-C stops the workers, keeps the journal and prints
-the command that resumes the campaign (--resume: only the missing trials
-run, and the figures are those of an uninterrupted campaign).
+the command that resumes the campaign (--resume: only the missing runs
+run, and the figures are those of an uninterrupted campaign; a journal of
+other controllers is refused).
 """
 
 from __future__ import annotations
@@ -36,6 +44,7 @@ from singularity_osc.cli.common import (
     parse_integer,
     parse_seconds,
 )
+from singularity_osc.core.osc import VARIANTS
 
 DEFAULT_DASK_TIMEOUT = 10.0  # [s]
 DEFAULT_RETRIES = 2  # the runners' DEFAULT_RETRIES (not imported: pydrake)
@@ -52,6 +61,12 @@ def add_parser(subparsers) -> None:
     p.add_argument("--robot", required=True, metavar="R", help="panda | puma560")
     p.add_argument("--trials", required=True, metavar="N", help="number of runs")
     p.add_argument("--seed", default="0", metavar="S", help="campaign seed (0)")
+    p.add_argument(
+        "--controllers",
+        metavar="LIST",
+        help=f"comma-separated controller variants each trial runs with "
+        f"(default: all, {','.join(VARIANTS)})",
+    )
     p.add_argument(
         "--workers",
         metavar="K",
@@ -108,10 +123,30 @@ def add_parser(subparsers) -> None:
     p.set_defaults(run=run)
 
 
+def parse_controllers(text: str | None) -> tuple[str, ...]:
+    """``"paper,damped"`` -> ``("paper", "damped")`` in ``VARIANTS`` order
+    (None: all of them); a ``CliError`` naming ``--controllers``."""
+    if text is None:
+        return VARIANTS
+    names = [name.strip() for name in text.split(",")]
+    if not any(names):
+        raise CliError(f"--controllers names no controller: {text!r}")
+    for name in names:
+        if name not in VARIANTS:
+            raise CliError(
+                f"--controllers: unknown controller {name!r}; choose from "
+                f"{', '.join(VARIANTS)}"
+            )
+        if names.count(name) > 1:
+            raise CliError(f"--controllers: {name!r} is given more than once")
+    return tuple(v for v in VARIANTS if v in names)
+
+
 def run(args) -> int:
     robot = check_robot_name(args.robot)
     trials = parse_integer(args.trials, "--trials", 1)
     seed = parse_integer(args.seed, "--seed", 0)
+    variants = parse_controllers(args.controllers)
     workers = (
         parse_integer(args.workers, "--workers", 1)
         if args.workers is not None
@@ -148,6 +183,7 @@ def run(args) -> int:
             trials,
             seed=seed,
             duration=duration,
+            variants=variants,
             workers=workers,
             dask_scheduler=args.dask_scheduler,
             dask_timeout=timeout,
@@ -162,7 +198,7 @@ def run(args) -> int:
         return EXIT_INTERRUPTED
     except campaign.JournalExists as e:
         raise CliError(
-            f"the journal {e.path} exists ({e.done} of {e.trials} trials done); "
+            f"the journal {e.path} exists ({e.done} of {e.runs} runs done); "
             "add --resume to continue it, or delete it to start over"
         ) from None
     except (campaign.CampaignError, campaign.JournalError, ValueError) as e:
@@ -191,6 +227,8 @@ def resume_command(args) -> str:
     as they were given, with ``--resume``)."""
     argv = ["singularity-osc", "campaign", "--robot", args.robot]
     argv += ["--trials", args.trials, "--seed", args.seed, "--duration", args.duration]
+    if args.controllers is not None:
+        argv += ["--controllers", args.controllers]
     for option in ("workers", "dask_scheduler", "dask_timeout", "retries"):
         value = getattr(args, option)
         if value is not None:
@@ -213,7 +251,7 @@ def _report(message: str) -> None:
 
 
 def _print_interrupted(e, args, journal: Path | None) -> None:
-    head = f"singularity-osc campaign: interrupted; {e.done} of {e.trials} trials done"
+    head = f"singularity-osc campaign: interrupted; {e.done} of {e.runs} runs done"
     if journal is None:
         print(
             f"{head}, not kept (no --out or --journal: nothing to resume from)",
@@ -232,61 +270,105 @@ def _fmt(x, unit: str = "", scale: float = 1.0, digits: int = 3) -> str:
     return f"{x * scale:.{digits}g}{unit}"
 
 
-def _print_table(s: dict) -> None:
-    lost = s.get("lost_runs", 0)
-    rows = [
-        ("runs", f"{s['trials']}" + (f" ({lost} lost: no result)" if lost else "")),
-        ("  singular starts", f"{s['starts_singular']}"),
-        ("  unreachable goals", f"{s['unreachable_goals']}"),
-        ("crossed a singular neighbourhood", f"{s['crossed_neighbourhood']}"),
-        ("NaN runs", f"{s['nan_runs']} ({s['failed_runs'] - lost} raised)"),
-        ("failed runs", f"{s['failed_runs']} ({lost} lost)"),
-        ("retried runs (a worker died)", f"{s.get('retried_runs', 0)}"),
-        ("torque-limit violations", f"{s['torque_limit_violations']}"),
-        ("joint-limit violations", f"{s['joint_limit_violations']}"),
-        ("  runs touching a joint limit", f"{s['runs_at_joint_limit']}"),
+def _trial(index) -> str:
+    return "" if index is None else f" (trial {index})"
+
+
+def _controller_rows(c: dict) -> list[tuple[str, str]]:
+    """(label, text) of one controller's block of the summary."""
+    lost = c.get("lost_runs", 0)
+    reachable = c["reachable_goals"]
+    percent = c["reached_goals_percent"]
+    return [
+        ("runs", f"{c['runs']}" + (f" ({lost} lost)" if lost else "")),
+        ("crossed a singular neighbourhood", f"{c['crossed_neighbourhood']}"),
+        ("NaN runs", f"{c['nan_runs']} ({c['failed_runs'] - lost} raised)"),
+        ("failed runs", f"{c['failed_runs']} ({lost} lost)"),
+        ("torque-limit violations", f"{c['torque_limit_violations']}"),
+        ("joint-limit violations (> 1e-6 rad)", f"{c['joint_limit_violations']}"),
+        ("runs at a joint limit (1e-3 rad)", f"{c['runs_at_joint_limit']}"),
+        ("runs in the activation zone", f"{c['activation_zone_runs']}"),
+        ("runs over a velocity limit", f"{c['velocity_limit_exceeded_runs']}"),
+        ("runs where the rate limiter engaged", f"{c['rate_limited_runs']}"),
         (
-            "worst torque step",
-            f"{_fmt(s['worst_torque_step'], ' N m/tick')} "
-            f"(trial {s['worst_torque_step_trial']})",
+            "runs with a command step over the rate limit",
+            (f"{c['command_over_limit_runs']}"),
         ),
         (
-            "  worst of the command (before the rate limiter)",
-            f"{_fmt(s['worst_command_step'], ' N m/tick')} "
-            f"(trial {s['worst_command_step_trial']})",
+            "reachable goals reached (1 mm, 0.01 rad)",
+            f"{c['reached_goals']} of {reachable}"
+            + ("" if percent is None else f" ({percent:.1f} %)"),
+        ),
+        ("mean settle time, reached goals", _fmt(c["mean_settle_time"], " s")),
+        (
+            "worst command step",
+            _fmt(c["worst_command_step"], " N m/tick")
+            + _trial(c["worst_command_step_trial"]),
+        ),
+        ("median command step", _fmt(c["median_command_step"], " N m/tick")),
+        ("mean p99.9 command step", _fmt(c["mean_command_step_p999"], " N m/tick")),
+        (
+            "largest command step at entry/exit/types/clip/other",
+            "/".join(f"{count}" for count in c["max_command_step_events"].values()),
         ),
         (
-            "  largest step of a run at",
-            ", ".join(
-                f"{event or 'other'} {count}"
-                for event, count in s["max_torque_step_events"].items()
-            ),
+            "worst applied torque step",
+            _fmt(c["worst_torque_step"], " N m/tick")
+            + _trial(c["worst_torque_step_trial"]),
         ),
         (
             "worst final error, reachable goals",
-            f"{_fmt(s['worst_final_error_reachable'], ' mm', 1e3)}, "
-            f"{_fmt(s['worst_final_orientation_error_reachable'], ' rad')} "
-            f"(trial {s['worst_final_error_reachable_trial']})",
+            f"{_fmt(c['worst_final_error_reachable'], ' mm', 1e3)}, "
+            f"{_fmt(c['worst_final_orientation_error_reachable'], ' rad')}"
+            + _trial(c["worst_final_error_reachable_trial"]),
         ),
+    ]
+
+
+def _print_table(s: dict) -> None:
+    controllers = list(s["controllers"])
+    blocks = [_controller_rows(s["by_controller"][v]) for v in controllers]
+    labels = [label for label, _ in blocks[0]]
+    columns = [[text for _, text in block] for block in blocks]
+    widths = [
+        max(len(v), *map(len, col)) for v, col in zip(controllers, columns, strict=True)
+    ]
+    lost = s.get("lost_runs", 0)
+    once = [
+        ("trials (each run with every controller)", f"{s['trials']}"),
+        ("  singular starts", f"{s['starts_singular']}"),
+        ("  unreachable goals", f"{s['unreachable_goals']}"),
         (
             "verdict changes under SVD sign flips",
-            f"{s['verdict_changes_under_sign_flip']} of {s['sign_flip_checks']}",
+            f"{s['verdict_changes_under_sign_flip']} of {s['sign_flip_checks']} "
+            "checks (the classifier, at the paper runs' states)",
+        ),
+        (
+            "runs lost / retried (a worker died)",
+            f"{lost} / {s.get('retried_runs', 0)}",
         ),
     ]
     if "wall_time_s" in s:
-        rows.append(
+        once.append(
             (
                 "wall time",
                 f"{s['wall_time_s']:.1f} s ({s['runs_per_second']:.3g} runs/s, "
                 f"{s['runner']})",
             )
         )
-    width = max(len(r[0]) for r in rows)
+    width = max(len(label) for label in [*labels, *(r[0] for r in once)])
     print(
         f"campaign {s['robot']}: seed {s['seed']}, {s['duration']:g} s per run, "
-        "paper controller"
+        f"controllers {', '.join(controllers)}"
     )
-    for name, value in rows:
+    for name, value in once:
         print(f"  {name:<{width}}  {value}")
+    head = "  ".join(v.ljust(w) for v, w in zip(controllers, widths, strict=True))
+    print(f"  {'':<{width}}  {head}".rstrip())
+    for k, label in enumerate(labels):
+        cells = "  ".join(
+            col[k].ljust(w) for col, w in zip(columns, widths, strict=True)
+        )
+        print(f"  {label:<{width}}  {cells}".rstrip())
     for e in s["errors"]:
         print(f"  error: {e}", file=sys.stderr)

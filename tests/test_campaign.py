@@ -12,6 +12,7 @@ import pytest
 from singularity_osc import cli
 from singularity_osc.analysis import campaign as dut
 from singularity_osc.analysis.campaign import sampling, sign_flips
+from singularity_osc.core.osc import VARIANTS
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.models import get_robot_spec, robot_names
 
@@ -190,16 +191,59 @@ def test_run_trial_is_deterministic_and_reuses_the_built_loop():
     second = dut.run_trial("puma560", 5, 0, 0.05)
     assert without_timing(first) == without_timing(second)
     assert second["build_time_s"] == 0.0  # the cached loop
+    assert first["controller"] == "paper"  # the default variant
     assert first["ticks"] == 51
     assert not first["any_nan"] and first["error"] is None
     json.dumps(first, allow_nan=False)  # plain values only
     with pytest.raises(ValueError, match="duration"):
         dut.run_trial("puma560", 5, 0, 0.0)
+    with pytest.raises(ValueError, match="controller must be one of"):
+        dut.run_trial("puma560", 5, 0, 0.05, "pid")
 
 
-def hand_trial(index, **overrides):
+TASK_KEYS = (
+    "robot",
+    "seed",
+    "index",
+    "duration",
+    "start_family",
+    "start_singular",
+    "goal_reachable",
+    "q0",
+    "goal_position",
+    "goal_quaternion_wxyz",
+)
+
+
+def test_run_trial_runs_the_same_task_with_each_variant():
+    runs = {v: dut.run_trial("puma560", 6, 1, 0.05, v) for v in VARIANTS}
+    for v, trial in runs.items():
+        assert trial["controller"] == v
+        assert {k: trial[k] for k in TASK_KEYS} == {
+            k: runs["paper"][k] for k in TASK_KEYS
+        }
+        json.dumps(trial, allow_nan=False)
+    # The classifier's sign-flip check runs once per index: in the paper run.
+    assert runs["plain"]["sign_flip_checks"] == runs["damped"]["sign_flip_checks"] == 0
+    assert runs["plain"]["verdict_changes"] == runs["damped"]["verdict_changes"] == 0
+
+
+def test_check_variants():
+    assert dut.check_variants(["damped", "paper"]) == ("paper", "damped")
+    for bad, message in [
+        ("paper", "got the string"),
+        ((), "at least one"),
+        (("paper", "pid"), "unknown controller 'pid'"),
+        (("plain", "plain"), "'plain' is given more than once"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            dut.check_variants(bad)
+
+
+def hand_trial(index, controller="paper", **overrides):
     trial = {
         "index": index,
+        "controller": controller,
         "duration": 1.5,
         "start_singular": False,
         "goal_reachable": True,
@@ -209,13 +253,19 @@ def hand_trial(index, **overrides):
         "torque_limit_violation": False,
         "joint_limit_violation": False,
         "joints_at_limit": [],
+        "activation_zone_ticks": 0,
         "velocity_limit_exceeded": False,
+        "rate_limited_ticks": 0,
+        "command_steps_over_limit": 0,
         "max_torque_step": 1.0,
         "max_command_step": 0.5,
-        "max_torque_step_event": "",
+        "command_step_p999_max": 0.25,
+        "max_command_step_event": "",
         "final_position_error": 0.001,
         "final_orientation_error": 0.01,
-        "sign_flip_checks": 10,
+        "goal_reached": True,
+        "settle_time": 1.25,
+        "sign_flip_checks": 10 if controller == "paper" else 0,
         "verdict_changes": 0,
     }
     trial.update(overrides)
@@ -228,58 +278,115 @@ def test_aggregate_of_hand_made_trials():
         hand_trial(
             1,
             goal_reachable=False,
+            goal_reached=False,
             crossed_neighbourhood=True,
             torque_limit_violation=True,
             max_torque_step=50.0,
-            max_torque_step_event="entry",
             max_command_step=20.0,
+            command_step_p999_max=0.75,
+            command_steps_over_limit=3,
+            rate_limited_ticks=2,
+            max_command_step_event="entry",
             final_position_error=0.9,  # unreachable: not a reachable error
             joints_at_limit=[4],
+            activation_zone_ticks=100,
+            velocity_limit_exceeded=True,
+            settle_time=None,
         ),
-        hand_trial(2, final_position_error=0.02, final_orientation_error=0.2),
+        hand_trial(
+            2,
+            final_position_error=0.02,
+            final_orientation_error=0.2,
+            goal_reached=False,
+            settle_time=None,
+            max_command_step=1.5,
+        ),
         hand_trial(
             3,
             any_nan=True,
             error="RuntimeError: diverged",
             max_torque_step=math.nan,
             max_command_step=math.nan,
+            command_step_p999_max=None,
             final_position_error=math.nan,
+            goal_reached=False,
+            settle_time=None,
             joint_limit_violation=True,
             verdict_changes=2,
         ),
+        hand_trial(4, settle_time=2.75, max_command_step=1.0),
     ]
     s = dut.aggregate("panda", trials, seed=4)
     assert set(dut.SUMMARY_KEYS) <= set(s)
-    assert s["robot"] == "panda" and s["trials"] == 4 and s["seed"] == 4
-    assert s["crossed_neighbourhood"] == 2
-    assert s["nan_runs"] == 1 and s["failed_runs"] == 1
-    assert s["errors"] == ["RuntimeError: diverged"]
-    assert s["torque_limit_violations"] == 1
-    assert s["joint_limit_violations"] == 1
-    assert s["runs_at_joint_limit"] == 1
-    assert s["worst_torque_step"] == 50.0 and s["worst_torque_step_trial"] == 1
-    assert s["worst_command_step"] == 20.0
-    assert s["worst_command_step_trial"] == 1
-    assert s["max_torque_step_events"]["entry"] == 1
-    assert s["max_torque_step_events"][""] == 3
-    assert s["worst_final_error_reachable"] == 0.02
-    assert s["worst_final_error_reachable_trial"] == 2
-    assert s["worst_final_orientation_error_reachable"] == 0.2
-    assert s["verdict_changes_under_sign_flip"] == 2
-    assert s["sign_flip_checks"] == 40
+    assert s["robot"] == "panda" and s["trials"] == 5 and s["seed"] == 4
+    assert s["controllers"] == ["paper"] and s["runs"] == 5
     assert s["starts_singular"] == 1 and s["unreachable_goals"] == 1
-    assert s["simulated_time_s"] == 6.0
+    assert s["verdict_changes_under_sign_flip"] == 2
+    assert s["sign_flip_checks"] == 50
+    assert s["simulated_time_s"] == 7.5
+    c = s["by_controller"]["paper"]
+    assert set(dut.CONTROLLER_SUMMARY_KEYS) <= set(c)
+    assert c["runs"] == 5
+    assert c["crossed_neighbourhood"] == 2
+    assert c["nan_runs"] == 1 and c["failed_runs"] == 1
+    assert c["errors"] == ["RuntimeError: diverged"]
+    assert c["torque_limit_violations"] == 1
+    assert c["joint_limit_violations"] == 1
+    assert c["runs_at_joint_limit"] == 1
+    assert c["activation_zone_runs"] == 1
+    assert c["velocity_limit_exceeded_runs"] == 1
+    assert c["rate_limited_runs"] == 1
+    assert c["command_over_limit_runs"] == 1
+    # Reachable: 0, 2, 3 (NaN: not reached), 4; reached: 0 and 4.
+    assert c["reachable_goals"] == 4 and c["reached_goals"] == 2
+    assert c["reached_goals_percent"] == 50.0
+    assert c["mean_settle_time"] == 2.0  # (1.25 + 2.75) / 2
+    assert c["worst_command_step"] == 20.0 and c["worst_command_step_trial"] == 1
+    assert c["median_command_step"] == 1.25  # of 0.5, 20, 1.5, 1.0 (NaN left out)
+    assert c["mean_command_step_p999"] == 0.375  # (3 x 0.25 + 0.75) / 4, None out
+    assert c["worst_torque_step"] == 50.0 and c["worst_torque_step_trial"] == 1
+    assert c["max_command_step_events"]["entry"] == 1
+    assert c["max_command_step_events"][""] == 4
+    assert c["worst_final_error_reachable"] == 0.02
+    assert c["worst_final_error_reachable_trial"] == 2
+    assert c["worst_final_orientation_error_reachable"] == 0.2
     json.dumps(s, allow_nan=False)
     # Pure: the same input, the same table.
     assert dut.aggregate("panda", trials, seed=4) == s
 
 
+def test_aggregate_per_controller_counts_the_task_and_the_classifier_once():
+    trials = [
+        hand_trial(i, v, start_singular=i == 0, verdict_changes=int(v == "paper"))
+        for i in range(3)
+        for v in ("paper", "damped")
+    ]
+    trials[1]["max_command_step"] = 7.0  # trial 0, damped
+    s = dut.aggregate("puma560", trials, ["paper", "damped"])
+    assert s["controllers"] == ["paper", "damped"]
+    assert s["trials"] == 3 and s["runs"] == 6
+    assert s["starts_singular"] == 1
+    assert s["sign_flip_checks"] == 30 and s["verdict_changes_under_sign_flip"] == 3
+    assert s["by_controller"]["paper"]["runs"] == 3
+    assert s["by_controller"]["damped"]["worst_command_step"] == 7.0
+    assert s["by_controller"]["paper"]["worst_command_step"] == 0.5
+    # The controllers default to the trials', in VARIANTS order.
+    assert dut.aggregate("puma560", trials[::-1])["controllers"] == ["paper", "damped"]
+    with pytest.raises(ValueError, match="damped are not of this campaign"):
+        dut.aggregate("puma560", trials, ["paper"])
+
+
 def test_aggregate_without_reachable_goals_reports_none():
-    s = dut.aggregate("puma560", [hand_trial(0, goal_reachable=False)])
-    assert s["worst_final_error_reachable"] is None
-    assert s["worst_final_orientation_error_reachable"] is None
-    assert s["worst_final_error_reachable_trial"] is None
-    assert s["worst_torque_step"] == 1.0
+    s = dut.aggregate(
+        "puma560", [hand_trial(0, goal_reachable=False, goal_reached=False)]
+    )
+    c = s["by_controller"]["paper"]
+    assert c["worst_final_error_reachable"] is None
+    assert c["worst_final_orientation_error_reachable"] is None
+    assert c["worst_final_error_reachable_trial"] is None
+    assert c["reachable_goals"] == 0 and c["reached_goals_percent"] is None
+    assert c["mean_settle_time"] is None
+    assert c["worst_torque_step"] == 1.0
 
 
 # --- the command ---------------------------------------------------------------------
@@ -288,7 +395,8 @@ def test_aggregate_without_reachable_goals_reports_none():
 def test_tiny_campaign_prints_one_json_object(capsys):
     code, out, err = run_cli(
         capsys,
-        "campaign --robot panda --trials 4 --duration 0.3 --workers 2 --seed 1 --json",
+        "campaign --robot panda --trials 4 --duration 0.3 --workers 2 --seed 1 "
+        "--controllers paper --json",
     )
     assert code == 0, err
     lines = out.strip().splitlines()
@@ -298,7 +406,10 @@ def test_tiny_campaign_prints_one_json_object(capsys):
     assert set(dut.SUMMARY_KEYS) <= set(summary)
     assert summary["robot"] == "panda" and summary["trials"] == 4
     assert summary["seed"] == 1 and summary["duration"] == 0.3
-    assert summary["nan_runs"] == 0
+    assert summary["controllers"] == ["paper"]
+    paper = summary["by_controller"]["paper"]
+    assert set(dut.CONTROLLER_SUMMARY_KEYS) <= set(paper)
+    assert paper["runs"] == 4 and paper["nan_runs"] == 0
     assert summary["sign_flip_checks"] > 0
     assert err == ""  # no progress bar when stderr is not a terminal
 
@@ -314,10 +425,55 @@ def test_table_and_out_file(capsys, tmp_path):
     )
     assert code == 0, err
     assert err == ""
+    lines = out.splitlines()
+    assert lines[0] == (
+        "campaign puma560: seed 0, 0.05 s per run, controllers paper, plain, damped"
+    )
+    # A column per controller (all three by default).
+    (head,) = [line for line in lines if line.split() == list(VARIANTS)]
+    (runs,) = [line for line in lines if line.startswith("  runs  ")]
+    assert runs.split() == ["runs", "1", "1", "1"]
+    assert head.index("paper") == runs.index("1")
     assert "crossed a singular neighbourhood" in out
+    assert "reachable goals reached (1 mm, 0.01 rad)" in out
     document = json.loads(out_file.read_text())
     assert document["summary"]["trials"] == 1
-    assert [t["index"] for t in document["trials"]] == [0]
+    assert [(t["index"], t["controller"]) for t in document["trials"]] == [
+        (0, v) for v in VARIANTS
+    ]
+
+
+def test_two_controllers_run_the_same_tasks_and_are_summarised_apart():
+    summary, trials = dut.run_campaign(
+        "puma560", 3, seed=7, duration=0.1, variants=("damped", "paper"), workers=0
+    )
+    assert summary["controllers"] == ["paper", "damped"]  # VARIANTS order
+    assert set(summary["by_controller"]) == {"paper", "damped"}
+    assert summary["trials"] == 3 and summary["runs"] == 6
+    for c in summary["by_controller"].values():
+        assert set(dut.CONTROLLER_SUMMARY_KEYS) <= set(c)
+        assert c["runs"] == 3 and c["lost_runs"] == 0
+    assert [(t["index"], t["controller"]) for t in trials] == [
+        (i, v) for i in range(3) for v in ("paper", "damped")
+    ]
+    by_index = {}
+    for t in trials:
+        by_index.setdefault(t["index"], []).append(t)
+    for paper, damped in by_index.values():
+        assert {k: paper[k] for k in TASK_KEYS} == {k: damped[k] for k in TASK_KEYS}
+        assert damped["sign_flip_checks"] == 0
+    # The sign-flip checks are the paper runs', counted once.
+    assert summary["sign_flip_checks"] == sum(
+        t["sign_flip_checks"] for t in trials if t["controller"] == "paper"
+    )
+    # The tasks of a one-controller campaign are the same.
+    _, damped_only = dut.run_campaign(
+        "puma560", 3, seed=7, duration=0.1, variants=("damped",), workers=0
+    )
+    assert [without_timing(t) for t in damped_only] == [
+        without_timing(t) for t in trials if t["controller"] == "damped"
+    ]
+    json.dumps(summary, allow_nan=False)
 
 
 @pytest.mark.parametrize(
@@ -330,6 +486,18 @@ def test_table_and_out_file(capsys, tmp_path):
         (["--robot", "panda", "--trials", "2", "--seed", "-1"], "--seed"),
         (["--robot", "panda", "--trials", "2", "--duration", "0"], "--duration"),
         (["--robot", "panda", "--trials", "2", "--duration", "nan"], "--duration"),
+        (
+            ["--robot", "panda", "--trials", "2", "--controllers", "paper,pid"],
+            "--controllers: unknown controller 'pid'; choose from paper, plain",
+        ),
+        (
+            ["--robot", "panda", "--trials", "2", "--controllers", "plain,plain"],
+            "--controllers: 'plain' is given more than once",
+        ),
+        (
+            ["--robot", "panda", "--trials", "2", "--controllers", ","],
+            "--controllers names no controller",
+        ),
     ],
 )
 def test_bad_arguments_give_one_line_errors(capsys, argv, message):
@@ -381,10 +549,22 @@ def test_dask_runner_matches_the_local_runner():
         dashboard_address=None,
     ) as cluster:
         remote = dut.run_dask(
-            "puma560", 2, cluster.scheduler_address, seed=3, duration=0.1
+            "puma560",
+            2,
+            cluster.scheduler_address,
+            seed=3,
+            duration=0.1,
+            variants=("paper", "damped"),
         )
-    local = dut.run_local("puma560", 2, seed=3, duration=0.1, workers=0)
-    assert [(o.index, o.attempts) for o in remote] == [(0, 1), (1, 1)]
+    local = dut.run_local(
+        "puma560", 2, seed=3, duration=0.1, variants=("damped", "paper"), workers=0
+    )
+    assert [(o.index, o.controller, o.attempts) for o in remote] == [
+        (0, "paper", 1),
+        (0, "damped", 1),
+        (1, "paper", 1),
+        (1, "damped", 1),
+    ]
     assert [without_timing(o.trial) for o in remote] == [
         without_timing(o.trial) for o in local
     ]

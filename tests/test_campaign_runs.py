@@ -29,6 +29,7 @@ HAVE_DASK = importlib.util.find_spec("dask") is not None and (
 )
 TESTS = Path(__file__).resolve().parent
 ROBOT, SEED, DURATION, TRIALS = "puma560", 4, 0.05, 6
+ONE = ("paper",)  # the campaigns here run one controller (cheap)
 CLI = [sys.executable, "-m", "singularity_osc.cli"]
 
 
@@ -49,7 +50,9 @@ def journal_lines(path: Path) -> list[dict]:
 def undisturbed():
     """(summary, trials) of the campaign ROBOT, SEED, DURATION, TRIALS run
     undisturbed in this process."""
-    return dut.run_campaign(ROBOT, TRIALS, seed=SEED, duration=DURATION, workers=0)
+    return dut.run_campaign(
+        ROBOT, TRIALS, seed=SEED, duration=DURATION, variants=ONE, workers=0
+    )
 
 
 def kill_when_marked(marker: Path) -> threading.Thread:
@@ -80,7 +83,7 @@ def test_journal_keeps_each_outcome_and_tolerates_a_half_written_last_line(
     tmp_path,
 ):
     path = tmp_path / "c.trials.jsonl"
-    identity = dut.CampaignIdentity.of(ROBOT, SEED, DURATION, 4)
+    identity = dut.CampaignIdentity.of(ROBOT, SEED, DURATION, 4, ONE)
     journal, before = dut.open_journal(path, identity, resume=False)
     assert before.header is None and before.outcomes == {}
     journal.write(outcome(2, x=math.nan))
@@ -88,42 +91,65 @@ def test_journal_keeps_each_outcome_and_tolerates_a_half_written_last_line(
     journal.close()
     lines = journal_lines(path)
     assert lines[0]["journal"] == "singularity-osc campaign"
-    assert {k: lines[0][k] for k in ("robot", "seed", "duration", "trials")} == {
+    assert lines[0]["format"] == 2
+    keys = ("robot", "seed", "duration", "trials", "controllers")
+    assert {k: lines[0][k] for k in keys} == {
         "robot": ROBOT,
         "seed": SEED,
         "duration": DURATION,
         "trials": 4,
+        "controllers": ["paper"],
     }
-    assert lines[1] == {"index": 2, "attempts": 1, "trial": {"index": 2, "x": None}}
+    assert lines[1] == {
+        "index": 2,
+        "controller": "paper",
+        "attempts": 1,
+        "trial": {"index": 2, "x": None},
+    }
     # A killed writer: the last line is cut short.
     with path.open("ab") as f:
         f.write(b'{"index": 3, "attempts": 1, "trial": {"ind')
     contents = dut.read_journal(path)
     assert contents.dropped_partial_line
-    assert sorted(contents.outcomes) == [0, 2]
-    assert not contents.outcomes[0].done and contents.outcomes[2].done
+    assert sorted(contents.outcomes) == [(0, "paper"), (2, "paper")]
+    assert not contents.outcomes[0, "paper"].done
+    assert contents.outcomes[2, "paper"].done
 
     journal, before = dut.open_journal(path, identity, resume=True)
-    assert sorted(before.outcomes) == [0, 2]
+    assert sorted(before.outcomes) == [(0, "paper"), (2, "paper")]
     journal.write(outcome(0))  # the lost trial, run again
     journal.write(outcome(3))
     journal.close()
     contents = dut.read_journal(path)
     assert not contents.dropped_partial_line
     assert len(journal_lines(path)) == 5  # header, 2, 0 lost, 0, 3: valid JSONL
-    assert sorted(contents.outcomes) == [0, 2, 3] and contents.done == 3
-    assert contents.outcomes[0].done  # a done line wins over a lost one
+    assert [i for i, _ in sorted(contents.outcomes)] == [0, 2, 3]
+    assert contents.done == 3
+    assert contents.outcomes[0, "paper"].done  # a done line wins over a lost one
+    # The runs of one index with two controllers are two records.
+    journal, _ = dut.open_journal(path, identity, resume=True)
+    journal.write(dut.TrialOutcome(3, 1, trial={"index": 3}, controller="damped"))
+    journal.close()
+    contents = dut.read_journal(path)
+    assert contents.done == 4
+    assert contents.outcomes[3, "damped"].controller == "damped"
 
 
 def test_journal_of_another_campaign_or_damaged_is_refused(tmp_path):
     path = tmp_path / "c.trials.jsonl"
-    identity = dut.CampaignIdentity.of(ROBOT, SEED, DURATION, 4)
+    identity = dut.CampaignIdentity.of(ROBOT, SEED, DURATION, 4, ONE)
     dut.open_journal(path, identity, resume=False)[0].close()
     with pytest.raises(dut.JournalExists, match="exists"):
         dut.open_journal(path, identity, resume=False)
-    other = dut.CampaignIdentity.of(ROBOT, SEED + 1, DURATION, 4)
+    other = dut.CampaignIdentity.of(ROBOT, SEED + 1, DURATION, 4, ONE)
     with pytest.raises(dut.JournalError, match="seed: 4 in the journal, 5 here"):
         dut.open_journal(path, other, resume=True)
+    two = dut.CampaignIdentity.of(ROBOT, SEED, DURATION, 4, ("paper", "damped"))
+    with pytest.raises(
+        dut.JournalError,
+        match="controllers: paper in the journal, paper,damped here",
+    ):
+        dut.open_journal(path, two, resume=True)
     with path.open("a") as f:
         f.write("not json\n")
         f.write(outcome(1).json_line() + "\n")
@@ -143,9 +169,10 @@ def test_cli_default_retries_are_the_runners():
 
 def test_cli_journal_errors_are_one_line(capsys, tmp_path):
     journal = tmp_path / "c.json.trials.jsonl"
-    identity = dut.CampaignIdentity.of(ROBOT, 0, DURATION, 2)
+    identity = dut.CampaignIdentity.of(ROBOT, 0, DURATION, 2, ONE)
     dut.open_journal(journal, identity, resume=False)[0].close()
     base = ["campaign", "--robot", ROBOT, "--duration", str(DURATION)]
+    base += ["--controllers", "paper"]
     out_file = ["--out", str(tmp_path / "c.json")]
     for argv, message in [
         (
@@ -153,8 +180,13 @@ def test_cli_journal_errors_are_one_line(capsys, tmp_path):
             "is of another campaign: trials: 2 in the journal, 3 here",
         ),
         (
+            [*base[:-2], "--trials", "2", *out_file, "--resume"],
+            "is of another campaign: controllers: paper in the journal, "
+            "paper,plain,damped here",
+        ),
+        (
             [*base, "--trials", "2", *out_file],
-            "exists (0 of 2 trials done); add --resume to continue it",
+            "exists (0 of 2 runs done); add --resume to continue it",
         ),
         ([*base, "--trials", "2", "--resume"], "--resume needs the journal"),
         ([*base, "--trials", "2", "--retries", "-1"], "--retries must be at least 0"),
@@ -193,6 +225,7 @@ def test_killed_local_worker_costs_only_the_trial_it_ran(tmp_path, undisturbed):
         TRIALS,
         seed=SEED,
         duration=DURATION,
+        variants=ONE,
         workers=2,
         journal=journal,
         report=messages.append,
@@ -206,7 +239,9 @@ def test_killed_local_worker_costs_only_the_trial_it_ran(tmp_path, undisturbed):
         without_timing(t) for t in reference_trials
     ]
     (message,) = messages
-    assert message.startswith("trial 2: its worker process was killed by SIGKILL")
+    assert message.startswith(
+        "trial 2 (paper): its worker process was killed by SIGKILL"
+    )
     assert "running it again on a fresh worker (retry 1 of 2)" in message
     records = journal_lines(journal)[1:]
     assert sorted(r["index"] for r in records) == list(range(TRIALS))
@@ -222,6 +257,7 @@ def test_trial_that_kills_every_worker_is_lost_with_its_reason(tmp_path, undistu
         3,
         seed=SEED,
         duration=DURATION,
+        variants=ONE,
         workers=2,
         retries=1,
         journal=journal,
@@ -230,24 +266,38 @@ def test_trial_that_kills_every_worker_is_lost_with_its_reason(tmp_path, undistu
     )
     reason = "its worker process exited with code 1 on each of its 2 attempts"
     assert summary["trials"] == 3 and [t["index"] for t in trials] == [0, 2]
-    assert summary["lost_runs"] == 1 and summary["lost_trials"] == [1]
+    paper = summary["by_controller"]["paper"]
+    assert paper["runs"] == 3
+    assert paper["lost_runs"] == 1 and paper["lost_trials"] == [1]
+    assert summary["lost_runs"] == 1 and paper["failed_runs"] == 1
     assert summary["failed_runs"] == 1 and summary["retried_runs"] == 1
-    assert summary["errors"] == [f"trial 1: {reason}"]
+    assert paper["errors"] == [f"trial 1: {reason}"]
+    assert summary["errors"] == [f"paper: trial 1: {reason}"]
     assert messages == [
-        "trial 1: its worker process exited with code 1 (pid "
+        "trial 1 (paper): its worker process exited with code 1 (pid "
         + messages[0].split("(pid ")[1],
-        f"trial 1 is lost: {reason}",
+        f"trial 1 (paper) is lost: {reason}",
     ]
-    assert {"index": 1, "attempts": 2, "lost": reason} in journal_lines(journal)
+    lost = {"index": 1, "controller": "paper", "attempts": 2, "lost": reason}
+    assert lost in journal_lines(journal)
 
     # --resume runs the lost trial again (here with a trial that works).
     resumed, trials = dut.run_campaign(
-        ROBOT, 3, seed=SEED, duration=DURATION, workers=1, journal=journal, resume=True
+        ROBOT,
+        3,
+        seed=SEED,
+        duration=DURATION,
+        variants=ONE,
+        workers=1,
+        journal=journal,
+        resume=True,
     )
-    reference = dut.run_campaign(ROBOT, 3, seed=SEED, duration=DURATION, workers=0)[0]
+    reference = dut.run_campaign(
+        ROBOT, 3, seed=SEED, duration=DURATION, variants=ONE, workers=0
+    )[0]
     assert findings(resumed) == findings(reference)
     assert resumed["retried_runs"] == 1  # trial 1: 2 attempts, then 1 more
-    assert dut.read_journal(journal).outcomes[1].attempts == 3
+    assert dut.read_journal(journal).outcomes[1, "paper"].attempts == 3
 
 
 def test_trial_function_that_raises_is_lost_at_once():
@@ -259,6 +309,7 @@ def test_trial_function_that_raises_is_lost_at_once():
             2,
             seed=SEED,
             duration=DURATION,
+            variants=ONE,
             workers=workers,
             report=messages.append,
             trial=trial,
@@ -289,7 +340,8 @@ def test_interrupted_campaign_resumes_to_the_uninterrupted_summary(tmp_path):
     journal = tmp_path / "c.json.trials.jsonl"
     argv = [
         *f"campaign --robot {ROBOT} --trials {trials} --seed {seed}".split(),
-        *f"--duration {duration} --workers 2 --out {out} --json".split(),
+        *f"--duration {duration} --controllers paper".split(),
+        *f"--workers 2 --out {out} --json".split(),
     ]
     process = subprocess.Popen(
         [*CLI, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
@@ -303,7 +355,7 @@ def test_interrupted_campaign_resumes_to_the_uninterrupted_summary(tmp_path):
     assert 3 <= done < trials
     first, command = stderr.strip().splitlines()
     assert first == (
-        f"singularity-osc campaign: interrupted; {done} of {trials} trials done, "
+        f"singularity-osc campaign: interrupted; {done} of {trials} runs done, "
         f"kept in {journal}; resume with:"
     )
     assert shlex.split(command) == ["singularity-osc", *argv, "--resume"]
@@ -317,7 +369,7 @@ def test_interrupted_campaign_resumes_to_the_uninterrupted_summary(tmp_path):
         trials - done
     )
     reference, reference_trials = dut.run_campaign(
-        ROBOT, trials, seed=seed, duration=duration, workers=0
+        ROBOT, trials, seed=seed, duration=duration, variants=ONE, workers=0
     )
     assert findings(summary) == json.loads(json.dumps(findings(reference)))
     document = json.loads(out.read_text())
@@ -334,7 +386,8 @@ def test_worker_killed_under_the_command_loses_nothing(tmp_path):
     journal = tmp_path / "c.trials.jsonl"
     argv = [
         *f"campaign --robot {ROBOT} --trials {trials} --seed {seed}".split(),
-        *f"--duration {duration} --workers 2 --json --journal {journal}".split(),
+        *f"--duration {duration} --controllers paper".split(),
+        *f"--workers 2 --json --journal {journal}".split(),
     ]
     process = subprocess.Popen(
         [*CLI, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
@@ -351,7 +404,7 @@ def test_worker_killed_under_the_command_loses_nothing(tmp_path):
     assert process.returncode == 0, stderr
     summary = json.loads(stdout)
     reference = dut.run_campaign(
-        ROBOT, trials, seed=seed, duration=duration, workers=0
+        ROBOT, trials, seed=seed, duration=duration, variants=ONE, workers=0
     )[0]
     assert findings(summary) == json.loads(json.dumps(findings(reference)))
     assert summary["lost_runs"] == 0
@@ -465,6 +518,7 @@ def test_dask_worker_killed_mid_campaign_is_survived(
         TRIALS,
         seed=SEED,
         duration=DURATION,
+        variants=ONE,
         dask_scheduler=dask_cluster,
         journal=journal,
         report=messages.append,
@@ -478,8 +532,8 @@ def test_dask_worker_killed_mid_campaign_is_survived(
         without_timing(t) for t in reference_trials
     ]
     assert messages == [
-        "trial 3: 1 Dask worker(s) were lost while they held it; the scheduler "
-        "ran it again"
+        "trial 3 (paper): 1 Dask worker(s) were lost while they held it; the "
+        "scheduler ran it again"
     ]
     records = journal_lines(journal)[1:]
     assert sorted(r["index"] for r in records) == list(range(TRIALS))
@@ -497,16 +551,18 @@ def test_dask_trial_that_kills_every_worker_ends_as_killed_worker(
         3,
         seed=SEED,
         duration=DURATION,
+        variants=ONE,
         dask_scheduler=dask_cluster,
         report=lambda message: None,
         trial=trial,
     )
     assert [t["index"] for t in trials] == [1, 2]
-    assert summary["lost_trials"] == [0] and summary["failed_runs"] == 1
+    assert summary["by_controller"]["paper"]["lost_trials"] == [0]
+    assert summary["failed_runs"] == 1
     (error,) = summary["errors"]
     assert error.startswith(
-        "trial 0: its Dask worker died on each of its 2 attempts (KilledWorker; "
-        "the last one: tcp://127.0.0.1:"
+        "paper: trial 0: its Dask worker died on each of its 2 attempts "
+        "(KilledWorker; the last one: tcp://127.0.0.1:"
     )
     # Trial 0 at least; with fewer tasks than twice the threads the
     # scheduler assigns them all at once, so a worker that died may have held

@@ -1,12 +1,19 @@
 """A randomised campaign of short closed-loop runs through singular
 neighbourhoods: ``sampling`` draws trial ``index`` of campaign ``seed``
-reproducibly, ``trial`` simulates and measures it (``analysis.metrics``),
-``sign_flips`` checks the classifier's verdicts under SVD sign flips,
-``aggregate`` makes the campaign's table, ``runners`` runs the trials in
-local worker processes or on a Dask cluster (surviving dead workers), and
-``journal`` keeps every finished trial on disk for ``--resume``."""
+reproducibly, ``trial`` simulates and measures it with one controller
+variant (``analysis.metrics``; each trial runs with each of the campaign's
+variants, on the same task), ``sign_flips`` checks the classifier's
+verdicts under SVD sign flips, ``aggregate`` makes the campaign's table (per
+variant), ``runners`` runs the runs in local worker processes or on a Dask
+cluster (surviving dead workers), and ``journal`` keeps every finished run
+on disk for ``--resume``."""
 
-from singularity_osc.analysis.campaign.aggregate import SUMMARY_KEYS, aggregate
+from singularity_osc.analysis.campaign.aggregate import (
+    CONTROLLER_SUMMARY_KEYS,
+    SUMMARY_KEYS,
+    aggregate,
+    aggregate_runs,
+)
 from singularity_osc.analysis.campaign.journal import (
     CampaignIdentity,
     JournalError,
@@ -31,9 +38,14 @@ from singularity_osc.analysis.campaign.sampling import (
     sample_trial,
     trial_trajectory,
 )
-from singularity_osc.analysis.campaign.trial import TIMING_KEYS, run_trial
+from singularity_osc.analysis.campaign.trial import (
+    TIMING_KEYS,
+    check_variants,
+    run_trial,
+)
 
 __all__ = [
+    "CONTROLLER_SUMMARY_KEYS",
     "DEFAULT_DURATION",
     "DEFAULT_RETRIES",
     "SUMMARY_KEYS",
@@ -47,7 +59,9 @@ __all__ = [
     "TrialOutcome",
     "TrialSpec",
     "aggregate",
+    "aggregate_runs",
     "campaign_summary",
+    "check_variants",
     "open_journal",
     "read_journal",
     "run_campaign",

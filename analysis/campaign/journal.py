@@ -6,18 +6,20 @@ The file is JSON Lines (one JSON object per line, UTF-8, standard JSON:
 NaN and infinities are written as null):
 
 - line 1, the campaign's identity: ``{"journal": "singularity-osc
-  campaign", "format": 1, "robot", "seed", "duration", "trials",
-  "singularity_osc", "drake"}`` (the last two: versions);
-- then one line per finished trial, in the order they finished:
-  ``{"index", "attempts", "trial": {...}}`` (the dict of ``run_trial``), or,
-  for a trial that was lost (its worker died on every attempt, or the trial
-  function raised), ``{"index", "attempts", "lost": "reason"}``.
+  campaign", "format": 2, "robot", "seed", "duration", "trials",
+  "controllers", "singularity_osc", "drake"}`` (the last two: versions);
+- then one line per finished run (a trial index with one controller), in
+  the order they finished: ``{"index", "controller", "attempts", "trial":
+  {...}}`` (the dict of ``run_trial``), or, for a run that was lost (its
+  worker died on every attempt, or the trial function raised),
+  ``{"index", "controller", "attempts", "lost": "reason"}``.
 
 Each line is flushed and synced to disk as it is written; a half-written last
 line (the writing process was killed) is dropped when the journal is read
-and cut off before anything is appended. A trial that has a ``trial`` line
+and cut off before anything is appended. A run that has a ``trial`` line
 is done; a lost one is run again by ``--resume`` (a worker death may have
-had an outside cause), and a later line of the same index replaces it.
+had an outside cause), and a later line of the same index and controller
+replaces it.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import singularity_osc
 from singularity_osc.analysis.outputs import json_ready
 
 JOURNAL_KIND = "singularity-osc campaign"
-JOURNAL_FORMAT = 1
+JOURNAL_FORMAT = 2  # 2: runs per controller (1: the paper controller's only)
 
 
 class JournalError(Exception):
@@ -42,32 +44,40 @@ class JournalError(Exception):
 
 class JournalExists(JournalError):
     """The journal exists and no resume was asked for (nothing is
-    overwritten). Attributes: ``path``, ``done`` (trials done in it),
-    ``trials`` (of its campaign, None if unknown)."""
+    overwritten). Attributes: ``path``, ``done`` (runs done in it),
+    ``runs`` (of its campaign: trials x controllers, None if unknown)."""
 
-    def __init__(self, path: Path, done: int, trials: int | None):
+    def __init__(self, path: Path, done: int, runs: int | None):
         super().__init__(
-            f"the journal {path} exists ({done} of {trials} trials done); "
+            f"the journal {path} exists ({done} of {runs} runs done); "
             "resume it, or delete it to start over"
         )
-        self.path, self.done, self.trials = path, done, trials
+        self.path, self.done, self.runs = path, done, runs
 
 
 @dataclasses.dataclass(frozen=True)
 class CampaignIdentity:
-    """What makes two campaigns the same one: the trials are reproducible
-    from these (the versions: of this package and of Drake)."""
+    """What makes two campaigns the same one: the runs are reproducible
+    from these (``controllers``: the variants each trial runs with, in
+    ``core.osc.VARIANTS`` order; the versions: of this package and of
+    Drake)."""
 
     robot: str
     seed: int
     duration: float
     trials: int
+    controllers: tuple[str, ...]
     singularity_osc: str
     drake: str
 
     @classmethod
     def of(
-        cls, robot: str, seed: int, duration: float, trials: int
+        cls,
+        robot: str,
+        seed: int,
+        duration: float,
+        trials: int,
+        controllers: tuple[str, ...],
     ) -> CampaignIdentity:
         """The identity of a campaign run with the installed versions."""
         return cls(
@@ -75,45 +85,62 @@ class CampaignIdentity:
             seed=int(seed),
             duration=float(duration),
             trials=int(trials),
+            controllers=tuple(controllers),
             singularity_osc=singularity_osc.__version__,
             drake=importlib.metadata.version("drake"),
         )
 
-    def header(self) -> dict:
+    @property
+    def runs(self) -> int:
+        return self.trials * len(self.controllers)
+
+    def _fields(self) -> dict:
+        """The fields as JSON has them (lists, not tuples)."""
         return {
-            "journal": JOURNAL_KIND,
-            "format": JOURNAL_FORMAT,
-            **dataclasses.asdict(self),
+            name: list(value) if isinstance(value, tuple) else value
+            for name, value in dataclasses.asdict(self).items()
         }
+
+    def header(self) -> dict:
+        return {"journal": JOURNAL_KIND, "format": JOURNAL_FORMAT, **self._fields()}
 
     def differences(self, header: dict) -> list[str]:
         """``"name: X in the journal, Y here"`` for each field where
-        ``header`` (a journal's first line) differs from this identity."""
+        ``header`` (a journal's first line) differs from this identity
+        (``controllers`` as comma-separated names)."""
+
+        def shown(value):
+            if isinstance(value, list):
+                return ",".join(map(str, value))
+            return repr(value)
+
         return [
-            f"{name}: {header.get(name)!r} in the journal, {value!r} here"
-            for name, value in dataclasses.asdict(self).items()
+            f"{name}: {shown(header.get(name))} in the journal, {shown(value)} here"
+            for name, value in self._fields().items()
             if header.get(name) != value
         ]
 
 
 @dataclasses.dataclass(frozen=True)
 class TrialOutcome:
-    """How one trial of a campaign ended.
+    """How one run of a campaign (a trial index with one controller) ended.
 
     Attributes:
         index: the trial's index.
         attempts: the times it was started (more than 1: its worker died
             under it and it was run again).
         trial: the dict of the trial function (``run_trial``); None when the
-            trial was lost.
-        lost: why the trial has no result (its worker died on every
+            run was lost.
+        lost: why the run has no result (its worker died on every
             attempt, or the trial function raised); None when it has one.
+        controller: the controller variant it ran with.
     """
 
     index: int
     attempts: int
     trial: dict | None = None
     lost: str | None = None
+    controller: str = "paper"
 
     def __post_init__(self):
         if (self.trial is None) == (self.lost is None):
@@ -123,8 +150,22 @@ class TrialOutcome:
     def done(self) -> bool:
         return self.trial is not None
 
+    @property
+    def key(self) -> tuple[int, str]:
+        """``(index, controller)``: the run it is the outcome of."""
+        return (self.index, self.controller)
+
+    @property
+    def name(self) -> str:
+        """``"trial I (controller)"``, as messages name the run."""
+        return run_name(self.key)
+
     def to_json(self) -> dict:
-        out = {"index": self.index, "attempts": self.attempts}
+        out = {
+            "index": self.index,
+            "controller": self.controller,
+            "attempts": self.attempts,
+        }
         if self.trial is not None:
             out["trial"] = self.trial
         else:
@@ -133,11 +174,15 @@ class TrialOutcome:
 
     @classmethod
     def from_json(cls, record: dict) -> TrialOutcome:
+        controller = record["controller"]
+        if not isinstance(controller, str):
+            raise ValueError(f"controller {controller!r} is not a name")
         return cls(
             index=int(record["index"]),
             attempts=int(record["attempts"]),
             trial=record.get("trial"),
             lost=record.get("lost"),
+            controller=controller,
         )
 
     def json_line(self) -> str:
@@ -151,22 +196,28 @@ class TrialOutcome:
         return TrialOutcome.from_json(json.loads(self.json_line()))
 
 
+def run_name(key: tuple[int, str]) -> str:
+    """``"trial I (controller)"`` of the run ``(index, controller)``."""
+    index, controller = key
+    return f"trial {index} ({controller})"
+
+
 @dataclasses.dataclass
 class JournalContents:
     """What ``read_journal`` found: the header (None for an empty file), the
-    outcome of each index (a done trial wins over a lost one), the byte
-    length of its complete records, whether a half-written last line was
-    dropped and whether the last record lacks its newline."""
+    outcome of each run ``(index, controller)`` (a done run wins over a lost
+    one), the byte length of its complete records, whether a half-written
+    last line was dropped and whether the last record lacks its newline."""
 
     header: dict | None
-    outcomes: dict[int, TrialOutcome]
+    outcomes: dict[tuple[int, str], TrialOutcome]
     valid_bytes: int = 0
     dropped_partial_line: bool = False
     missing_newline: bool = False
 
     @property
     def done(self) -> int:
-        """The number of done trials."""
+        """The number of done runs."""
         return sum(o.done for o in self.outcomes.values())
 
 
@@ -207,9 +258,9 @@ def read_journal(path: Path) -> JournalContents:
                 contents.header = _header(record, path)
             else:
                 outcome = TrialOutcome.from_json(record)
-                previous = contents.outcomes.get(outcome.index)
+                previous = contents.outcomes.get(outcome.key)
                 if previous is None or not previous.done:
-                    contents.outcomes[outcome.index] = outcome
+                    contents.outcomes[outcome.key] = outcome
         except (ValueError, KeyError, TypeError) as e:
             if not last:
                 raise JournalError(
@@ -250,6 +301,15 @@ class Journal:
         self.close()
 
 
+def _runs(header: dict | None) -> int | None:
+    """The runs of the campaign of a journal's header (None if unknown)."""
+    header = header or {}
+    trials, controllers = header.get("trials"), header.get("controllers")
+    if not isinstance(trials, int) or not isinstance(controllers, list):
+        return None
+    return trials * len(controllers)
+
+
 def open_journal(
     path: Path, identity: CampaignIdentity, *, resume: bool
 ) -> tuple[Journal, JournalContents]:
@@ -270,7 +330,7 @@ def open_journal(
     exists = path.is_file() and path.stat().st_size > 0
     contents = read_journal(path) if exists else JournalContents(None, {})
     if exists and not resume:
-        raise JournalExists(path, contents.done, (contents.header or {}).get("trials"))
+        raise JournalExists(path, contents.done, _runs(contents.header))
     if contents.header is not None:
         differences = identity.differences(contents.header)
         if differences:

@@ -1,15 +1,16 @@
-"""Running a campaign's trials: in local worker processes (spawned, in a
-``pebble.ProcessPool``) or on a Dask cluster (``dask.distributed``, an
-optional extra imported only here), with every finished trial handed on as
-it finishes (``on_outcome``: ``run_campaign`` writes it to the journal).
+"""Running a campaign's runs (each trial index with each controller
+variant): in local worker processes (spawned, in a ``pebble.ProcessPool``)
+or on a Dask cluster (``dask.distributed``, an optional extra imported only
+here), with every finished run handed on as it finishes (``on_outcome``:
+``run_campaign`` writes it to the journal).
 
 A worker that dies (killed, out of memory, a crash inside Drake) costs only
-the trial it was running: locally, pebble replaces the worker and the trial
+the run it was running: locally, pebble replaces the worker and the run
 is run again on a fresh one, up to ``retries`` times, then recorded as lost
 with the reason; on Dask, the scheduler does the same (up to its
-``distributed.scheduler.allowed-failures``, then ``KilledWorker``). A trial
+``distributed.scheduler.allowed-failures``, then ``KilledWorker``). A run
 is safe to run twice: it is a pure function of (robot, seed, index,
-duration), and only this process (the client) writes results.
+duration, variant), and only this process (the client) writes results.
 
 A trial's dict is the same, bit for bit, whichever runner computed it,
 except ``TIMING_KEYS``, provided every process runs numpy with one BLAS
@@ -39,14 +40,16 @@ from singularity_osc.analysis.campaign.journal import (
     TrialOutcome,
     open_journal,
     read_journal,
+    run_name,
 )
 from singularity_osc.analysis.campaign.sampling import (
     DEFAULT_DURATION,
     check_seed_index,
 )
-from singularity_osc.analysis.campaign.trial import run_trial
+from singularity_osc.analysis.campaign.trial import check_variants, run_trial
 from singularity_osc.analysis.progress import progress_bar
 from singularity_osc.analysis.run import check_duration
+from singularity_osc.core.osc import VARIANTS
 from singularity_osc.models import get_robot_spec
 
 DASK_INSTALL_HINT = "pip install 'singularity-osc[dask]'"
@@ -61,7 +64,9 @@ SUMMARY_RUN_KEYS = ("runner", "wall_time_s", "runs_per_second", "retried_runs")
 # trial function).
 _FRUITLESS_POOLS = 3
 
-TrialFunction = Callable[[str, int, int, float], dict]
+# trial(robot, seed, index, duration, variant) -> the run's dict
+TrialFunction = Callable[[str, int, int, float, str], dict]
+RunKey = tuple[int, str]  # (trial index, controller variant)
 Report = Callable[[str], None]
 
 _logger = logging.getLogger(__name__)
@@ -76,10 +81,10 @@ class CampaignInterrupted(KeyboardInterrupt):
     stopped (local) or its tasks cancelled (Dask).
 
     Attributes:
-        outcomes: the trials that finished in this call (each was handed to
+        outcomes: the runs that finished in this call (each was handed to
             ``on_outcome``, so ``run_campaign`` journaled them).
-        done: trials of the campaign done so far (the journal's included).
-        trials: the campaign's trials.
+        done: runs of the campaign done so far (the journal's included).
+        runs: the campaign's runs (trials x controllers).
         journal: the journal that holds them (None: none was kept).
     """
 
@@ -87,29 +92,44 @@ class CampaignInterrupted(KeyboardInterrupt):
         self,
         outcomes: list[TrialOutcome],
         done: int,
-        trials: int,
+        runs: int,
         journal: Path | None = None,
     ):
-        super().__init__(f"campaign interrupted after {done} of {trials} trials")
+        super().__init__(f"campaign interrupted after {done} of {runs} runs")
         self.outcomes = outcomes
         self.done = done
-        self.trials = trials
+        self.runs = runs
         self.journal = journal
 
 
-def _check_campaign(robot: str, trials: int, seed: int, duration: float) -> None:
+def _check_campaign(
+    robot: str, trials: int, seed: int, duration: float, variants
+) -> tuple[str, ...]:
+    """Checks the campaign's arguments; returns ``check_variants(variants)``."""
     get_robot_spec(robot)
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise ValueError(f"trials must be an integer >= 1, got {trials!r}")
     check_seed_index(seed, 0)
     check_duration(duration)
+    return check_variants(variants)
 
 
-def _check_indices(indices, trials: int) -> list[int]:
-    indices = list(range(trials)) if indices is None else sorted(set(indices))
-    if any(not 0 <= i < trials for i in indices):
-        raise ValueError(f"indices must lie in [0, {trials}), got {indices!r}")
-    return indices
+def _check_runs(runs, trials: int, variants: tuple[str, ...]) -> list[RunKey]:
+    """The runs to do, ``(index, variant)`` ordered by index then variant
+    (default: every trial with every variant)."""
+    if runs is None:
+        return [(i, v) for i in range(trials) for v in variants]
+    runs = sorted(
+        {(i, v) for i, v in runs},
+        key=lambda r: (r[0], variants.index(r[1]) if r[1] in variants else -1),
+    )
+    bad = [r for r in runs if not 0 <= r[0] < trials or r[1] not in variants]
+    if bad:
+        raise ValueError(
+            f"runs must be (index, controller) with index in [0, {trials}) and "
+            f"controller in {', '.join(variants)}, got {bad!r}"
+        )
+    return runs
 
 
 def _check_count(value, name: str, minimum: int) -> int:
@@ -169,7 +189,12 @@ class _Finisher:
         self.bar.update(1)
 
     def sorted(self) -> list[TrialOutcome]:
-        return sorted(self.outcomes, key=lambda o: o.index)
+        return sorted(self.outcomes, key=_order)
+
+
+def _order(o: TrialOutcome) -> tuple[int, int]:
+    """Outcomes by index, then controller (``VARIANTS`` order)."""
+    return (o.index, VARIANTS.index(o.controller))
 
 
 def run_local(
@@ -178,21 +203,22 @@ def run_local(
     *,
     seed: int = 0,
     duration: float = DEFAULT_DURATION,
+    variants: Sequence[str] = VARIANTS,
     workers: int | None = None,
     progress: bool = False,
     retries: int = DEFAULT_RETRIES,
-    indices: Sequence[int] | None = None,
+    runs: Sequence[RunKey] | None = None,
     on_outcome: Callable[[TrialOutcome], None] | None = None,
     report: Report | None = None,
     trial: TrialFunction = run_trial,
 ) -> list[TrialOutcome]:
-    """``trial(robot, seed, i, duration)`` (``run_trial``) for each index
-    ``i`` of ``indices`` (default ``0 .. trials - 1``) in a
-    ``pebble.ProcessPool`` of ``workers`` spawned processes (default
-    ``os.cpu_count()``; ``workers=0`` runs them in this process, without the
-    protection of a worker process).
+    """``trial(robot, seed, i, duration, v)`` (``run_trial``) for each run
+    ``(i, v)`` of ``runs`` (default: every index ``0 .. trials - 1`` with
+    every variant of ``variants``) in a ``pebble.ProcessPool`` of
+    ``workers`` spawned processes (default ``os.cpu_count()``; ``workers=0``
+    runs them in this process, without the protection of a worker process).
 
-    Each outcome is handed to ``on_outcome`` as it finishes. A trial whose
+    Each outcome is handed to ``on_outcome`` as it finishes. A run whose
     worker process dies under it is run again on a fresh worker, up to
     ``retries`` times, then recorded as lost with the reason; a trial
     function that raises is recorded as lost at once (it would raise again).
@@ -204,15 +230,16 @@ def run_local(
     importable by name (a module-level function, or a ``functools.partial``
     of one).
 
-    Returns the outcomes ordered by index.
+    Returns the outcomes ordered by index, then variant.
 
     Raises:
         CampaignInterrupted: Ctrl-C; the workers were stopped.
         CampaignError: the worker processes kept dying before they started
-            any trial.
+            any run.
     """
-    _check_campaign(robot, trials, seed, duration)
-    indices = _check_indices(indices, trials)
+    variants = _check_campaign(robot, trials, seed, duration, variants)
+    runs = _check_runs(runs, trials, variants)
+    total = trials * len(variants)
     workers = (os.cpu_count() or 1) if workers is None else workers
     _check_count(workers, "workers", 0)
     _check_count(retries, "retries", 0)
@@ -221,19 +248,19 @@ def run_local(
     # threads on 7 x 7 matrices are orders of magnitude slower on a loaded
     # machine). This process's numpy is already loaded.
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    bar = progress_bar(f"campaign {robot}", trials, progress, unit="runs")
-    bar.update(trials - len(indices))
+    bar = progress_bar(f"campaign {robot}", total, progress, unit="runs")
+    bar.update(total - len(runs))
     finish = _Finisher(bar, on_outcome)
     try:
         if workers == 0:
-            for i in indices:
+            for i, v in runs:
                 try:
-                    result = trial(robot, seed, i, duration)
+                    result = trial(robot, seed, i, duration, v)
                 except Exception as e:
-                    finish(TrialOutcome(i, 1, lost=_raised(e)))
+                    finish(TrialOutcome(i, 1, lost=_raised(e), controller=v))
                 else:
-                    finish(TrialOutcome(i, 1, trial=result))
-        elif indices:
+                    finish(TrialOutcome(i, 1, trial=result, controller=v))
+        elif runs:
             try:
                 pickle.dumps(trial)
             except Exception as e:
@@ -244,7 +271,7 @@ def run_local(
             _run_pool(
                 trial,
                 (robot, seed, duration),
-                indices,
+                runs,
                 workers,
                 retries,
                 finish,
@@ -252,15 +279,15 @@ def run_local(
             )
     except KeyboardInterrupt:
         raise CampaignInterrupted(
-            finish.sorted(), trials - len(indices) + len(finish.outcomes), trials
+            finish.sorted(), total - len(runs) + len(finish.outcomes), total
         ) from None
     finally:
         bar.close()
     return finish.sorted()
 
 
-def _run_pool(trial, args, indices, workers, retries, finish, report) -> None:
-    """``run_local``'s trials in a ``pebble.ProcessPool``: unlike
+def _run_pool(trial, args, runs, workers, retries, finish, report) -> None:
+    """``run_local``'s runs in a ``pebble.ProcessPool``: unlike
     ``concurrent.futures.ProcessPoolExecutor``, which breaks as a whole when
     one worker dies, it replaces a dead worker and fails only the future of
     the task that worker was running (``ProcessExpired``, with its exit code).
@@ -278,12 +305,13 @@ def _run_pool(trial, args, indices, workers, retries, finish, report) -> None:
             "'__main__':` guard (the workers are spawned)"
         )
     context = multiprocessing.get_context("spawn")
-    attempts = dict.fromkeys(indices, 0)
-    deaths: dict[int, list[str]] = {}  # describe_exit of each dead worker
-    queue = list(indices)  # to be scheduled
-    running: dict[concurrent.futures.Future, int] = {}
+    order = {key: k for k, key in enumerate(runs)}
+    attempts = dict.fromkeys(runs, 0)
+    deaths: dict[RunKey, list[str]] = {}  # describe_exit of each dead worker
+    queue = list(runs)  # to be scheduled
+    running: dict[concurrent.futures.Future, RunKey] = {}
     pool = None
-    fruitless = 0  # pools in a row that broke before any trial ended
+    fruitless = 0  # pools in a row that broke before any run ended
     try:
         while queue or running:
             if pool is None:
@@ -294,54 +322,63 @@ def _run_pool(trial, args, indices, workers, retries, finish, report) -> None:
                 progressed = False
             broken = False
             while queue and not broken:
-                i = queue[0]
+                key = queue[0]
+                i, v = key
                 try:
-                    future = pool.schedule(trial, args=(robot, seed, i, duration))
+                    future = pool.schedule(trial, args=(robot, seed, i, duration, v))
                 except RuntimeError:  # the pool broke: "Unexpected error ..."
                     broken = True
                 else:
                     queue.pop(0)
-                    attempts[i] += 1
-                    running[future] = i
+                    attempts[key] += 1
+                    running[future] = key
             if not broken:
                 done, _ = concurrent.futures.wait(
                     running, return_when=concurrent.futures.FIRST_COMPLETED
                 )
-                for future in sorted(done, key=running.__getitem__):
-                    i = running.pop(future)
+                for future in sorted(done, key=lambda f: order[running[f]]):
+                    key = running.pop(future)
+                    i, v = key
+                    name = run_name(key)
                     try:
                         result = future.result()
                     except concurrent.futures.process.BrokenProcessPool:
                         broken = True
-                        attempts[i] -= 1
-                        queue.append(i)
+                        attempts[key] -= 1
+                        queue.append(key)
                         continue
                     except pebble.ProcessExpired as e:
                         progressed = True
-                        deaths.setdefault(i, []).append(describe_exit(e.exitcode))
-                        if attempts[i] <= retries:
+                        deaths.setdefault(key, []).append(describe_exit(e.exitcode))
+                        if attempts[key] <= retries:
                             report(
-                                f"trial {i}: its worker process {deaths[i][-1]} "
+                                f"{name}: its worker process {deaths[key][-1]} "
                                 f"(pid {e.pid}); running it again on a fresh "
-                                f"worker (retry {attempts[i]} of {retries})"
+                                f"worker (retry {attempts[key]} of {retries})"
                             )
-                            queue.append(i)
+                            queue.append(key)
                             continue
-                        outcome = TrialOutcome(i, attempts[i], lost=_lost(deaths[i]))
-                        report(f"trial {i} is lost: {outcome.lost}")
+                        outcome = TrialOutcome(
+                            i, attempts[key], lost=_lost(deaths[key]), controller=v
+                        )
+                        report(f"{name} is lost: {outcome.lost}")
                     except Exception as e:
                         progressed = True
-                        outcome = TrialOutcome(i, attempts[i], lost=_raised(e))
-                        report(f"trial {i} is lost: {outcome.lost}")
+                        outcome = TrialOutcome(
+                            i, attempts[key], lost=_raised(e), controller=v
+                        )
+                        report(f"{name} is lost: {outcome.lost}")
                     else:
                         progressed = True
-                        outcome = TrialOutcome(i, attempts[i], trial=result)
+                        outcome = TrialOutcome(
+                            i, attempts[key], trial=result, controller=v
+                        )
                     finish(outcome)
             if broken:
-                for future, i in running.items():
+                for future, key in running.items():
                     future.cancel()
-                    attempts[i] -= 1
-                    queue.append(i)
+                    attempts[key] -= 1
+                    queue.append(key)
                 running.clear()
                 pool.stop()
                 pool.join()
@@ -349,17 +386,17 @@ def _run_pool(trial, args, indices, workers, retries, finish, report) -> None:
                 fruitless = 0 if progressed else fruitless + 1
                 if fruitless >= _FRUITLESS_POOLS:
                     raise CampaignError(
-                        f"the worker processes died before they started a trial, "
+                        f"the worker processes died before they started a run, "
                         f"{fruitless} times in a row; a script that runs a "
                         "campaign needs an `if __name__ == '__main__':` guard "
                         "(the workers are spawned), and the trial function must "
                         "be importable by name"
                     )
                 report(
-                    "all worker processes died before they started a trial; "
+                    "all worker processes died before they started a run; "
                     "starting new ones"
                 )
-                queue.sort()
+                queue.sort(key=order.__getitem__)
     except BaseException:  # Ctrl-C included: stop the workers now
         if pool is not None:
             pool.stop()
@@ -420,9 +457,10 @@ def run_dask(
     *,
     seed: int = 0,
     duration: float = DEFAULT_DURATION,
+    variants: Sequence[str] = VARIANTS,
     progress: bool = False,
     timeout: float = 10.0,
-    indices: Sequence[int] | None = None,
+    runs: Sequence[RunKey] | None = None,
     on_outcome: Callable[[TrialOutcome], None] | None = None,
     report: Report | None = None,
     trial: TrialFunction = run_trial,
@@ -436,7 +474,8 @@ def run_dask(
     When a worker is lost, the scheduler runs its tasks again elsewhere; a
     task whose workers died ``allowed-failures`` + 1 times (the scheduler's
     ``distributed.scheduler.allowed-failures``, 3 by default) ends as
-    ``KilledWorker`` and is recorded as lost with the reason. An outcome's
+    ``KilledWorker`` and is recorded as lost with the reason (``runs``,
+    ``variants``: as in ``run_local``). An outcome's
     ``attempts`` is 1 + the scheduler's count of the workers that died
     while they held the task (``TaskState.suspicious``: running it, or
     assigned to run it next).
@@ -447,8 +486,9 @@ def run_dask(
         CampaignError: dask.distributed is not installed, the scheduler does
             not answer within ``timeout`` [s], or it has no worker then.
     """
-    _check_campaign(robot, trials, seed, duration)
-    indices = _check_indices(indices, trials)
+    variants = _check_campaign(robot, trials, seed, duration, variants)
+    runs = _check_runs(runs, trials, variants)
+    total = trials * len(variants)
     report = _logger.warning if report is None else report
     distributed = _import_dask()
     try:
@@ -474,25 +514,28 @@ def run_dask(
                 f"the Dask scheduler at {address!r} has no worker "
                 f"(waited {timeout:g} s)"
             ) from None
-        bar = progress_bar(f"campaign {robot} (dask)", trials, progress, unit="runs")
-        bar.update(trials - len(indices))
+        bar = progress_bar(f"campaign {robot} (dask)", total, progress, unit="runs")
+        bar.update(total - len(runs))
         finish = _Finisher(bar, on_outcome)
-        if indices:
+        if runs:
             futures = client.map(
                 trial,
-                [robot] * len(indices),
-                [seed] * len(indices),
-                indices,
-                [duration] * len(indices),
+                [robot] * len(runs),
+                [seed] * len(runs),
+                [i for i, _ in runs],
+                [duration] * len(runs),
+                [v for _, v in runs],
                 pure=False,
             )
-        index_of = {f.key: i for f, i in zip(futures, indices, strict=True)}
+        run_of = {f.key: key for f, key in zip(futures, runs, strict=True)}
         for future in distributed.as_completed(futures, loop=client.loop):
-            i = index_of[future.key]
+            key = run_of[future.key]
+            i, v = key
+            name = run_name(key)
             lost_workers = _times_lost(client, future.key) or 0
             attempts = 1 + lost_workers
             if future.status == "finished":
-                outcome = TrialOutcome(i, attempts, trial=future.result())
+                outcome = TrialOutcome(i, attempts, trial=future.result(), controller=v)
             elif future.status == "error":
                 e = future.exception()
                 if isinstance(e, distributed.KilledWorker):
@@ -504,16 +547,16 @@ def run_dask(
                     )
                 else:
                     lost = _raised(e)
-                outcome = TrialOutcome(i, attempts, lost=lost)
-                report(f"trial {i} is lost: {lost}")
+                outcome = TrialOutcome(i, attempts, lost=lost, controller=v)
+                report(f"{name} is lost: {lost}")
             else:  # cancelled from outside, e.g. by another client
                 outcome = TrialOutcome(
-                    i, attempts, lost=f"its task was {future.status}"
+                    i, attempts, lost=f"its task was {future.status}", controller=v
                 )
-                report(f"trial {i} is lost: {outcome.lost}")
+                report(f"{name} is lost: {outcome.lost}")
             if outcome.done and lost_workers:
                 report(
-                    f"trial {i}: {lost_workers} Dask worker(s) were lost while "
+                    f"{name}: {lost_workers} Dask worker(s) were lost while "
                     "they held it; the scheduler ran it again"
                 )
             future.release()  # done with: the cluster need not keep (or redo) it
@@ -522,7 +565,7 @@ def run_dask(
         client.cancel(futures)
         outcomes = [] if finish is None else finish.sorted()
         raise CampaignInterrupted(
-            outcomes, trials - len(indices) + len(outcomes), trials
+            outcomes, total - len(runs) + len(outcomes), total
         ) from None
     finally:
         if bar is not None:
@@ -531,31 +574,48 @@ def run_dask(
     return finish.sorted()
 
 
-def campaign_summary(robot: str, outcomes: Sequence[TrialOutcome], **extra) -> dict:
-    """The campaign's table (``aggregate`` over the trials that have a
-    result) with the runners' counts:
+def campaign_summary(
+    robot: str,
+    outcomes: Sequence[TrialOutcome],
+    variants: Sequence[str] | None = None,
+    **extra,
+) -> dict:
+    """The campaign's table (``aggregate`` over the runs that have a result,
+    ``variants``: the campaign's, default those of ``outcomes``) with the
+    runners' counts:
 
-    - ``trials``: all the campaign's trials, lost ones included;
-    - ``lost_runs``: trials without a result (their worker died on every
-      attempt, or the trial function raised), ``lost_trials`` their indices;
-    - ``failed_runs``: runs whose simulation raised (``aggregate``) plus
-      the lost runs; ``errors`` adds one ``"trial I: reason"`` per lost run;
-    - ``retried_runs``: trials started more than once because a worker died
+    - ``trials``: the campaign's trial indices, lost runs included;
+      ``runs``: its runs (trials x controllers);
+    - per controller (``by_controller[variant]``): ``runs`` lost ones
+      included, ``lost_runs`` (no result: their worker died on every
+      attempt, or the trial function raised) and ``lost_trials`` (their
+      indices), ``failed_runs`` (runs whose simulation raised, plus the lost
+      ones), ``errors`` (plus one ``"trial I: reason"`` per lost run);
+    - ``lost_runs``, ``failed_runs``: their sums over controllers;
+      ``errors``: each controller's, as ``"variant: message"``;
+    - ``retried_runs``: runs started more than once because a worker died
       under them (lost ones included).
 
     ``extra`` is added as is (``aggregate``'s ``extra``).
     """
+    if variants is None:
+        variants = check_variants({o.controller for o in outcomes})
     measured = [o.trial for o in outcomes if o.done]
-    lost = [o for o in outcomes if not o.done]
-    summary = aggregate(robot, measured, **extra)
-    summary["trials"] = len(outcomes)
-    summary["failed_runs"] += len(lost)
-    summary["errors"] = [
-        *summary["errors"],
-        *(f"trial {o.index}: {o.lost}" for o in lost),
-    ]
-    summary["lost_runs"] = len(lost)
-    summary["lost_trials"] = [o.index for o in lost]
+    summary = aggregate(robot, measured, variants, **extra)
+    summary["trials"] = len({o.index for o in outcomes})
+    summary["runs"] = len(outcomes)
+    for v, row in summary["by_controller"].items():
+        mine = [o for o in outcomes if o.controller == v]
+        lost = [o for o in mine if not o.done]
+        row["runs"] = len(mine)
+        row["failed_runs"] += len(lost)
+        row["errors"] = [*row["errors"], *(f"trial {o.index}: {o.lost}" for o in lost)]
+        row["lost_runs"] = len(lost)
+        row["lost_trials"] = [o.index for o in lost]
+    rows = summary["by_controller"]
+    summary["lost_runs"] = sum(row["lost_runs"] for row in rows.values())
+    summary["failed_runs"] = sum(row["failed_runs"] for row in rows.values())
+    summary["errors"] = [f"{v}: {e}" for v, row in rows.items() for e in row["errors"]]
     summary["retried_runs"] = sum(o.attempts > 1 for o in outcomes)
     return summary
 
@@ -566,6 +626,7 @@ def run_campaign(
     *,
     seed: int = 0,
     duration: float = DEFAULT_DURATION,
+    variants: Sequence[str] = VARIANTS,
     workers: int | None = None,
     dask_scheduler: str | None = None,
     dask_timeout: float = 10.0,
@@ -576,17 +637,21 @@ def run_campaign(
     report: Report | None = None,
     trial: TrialFunction = run_trial,
 ) -> tuple[dict, list[dict]]:
-    """Runs the campaign (locally, or on Dask with ``dask_scheduler``) and
-    returns ``(campaign_summary(...), trial dicts)`` (ordered by index, lost
-    trials left out: they are in the summary).
+    """Runs the campaign: each trial index ``0 .. trials - 1`` with each
+    controller of ``variants`` (``core.osc.VARIANTS`` names, all three by
+    default; the sampled task of an index is the same for all), locally or
+    on Dask with ``dask_scheduler``. Returns ``(campaign_summary(...), trial
+    dicts)`` (ordered by index, then variant in ``VARIANTS`` order; lost
+    runs left out: they are in the summary).
 
-    With ``journal`` (a path), every finished trial is appended to it as it
-    finishes (``journal.py``); with ``resume`` too, the trials already done
+    With ``journal`` (a path), every finished run is appended to it as it
+    finishes (``journal.py``); with ``resume`` too, the runs already done
     there are not run again (the lost ones are), and the result is the same
     as that of an uninterrupted campaign except ``SUMMARY_RUN_KEYS`` (and
-    the trials' ``TIMING_KEYS``). The summary also holds ``seed``,
-    ``duration``, ``runner``, and ``wall_time_s`` and ``runs_per_second`` of
-    this call's runs.
+    the trials' ``TIMING_KEYS``). A journal of another campaign (other
+    robot, seed, duration, trials or controllers) is refused. The summary
+    also holds ``seed``, ``duration``, ``runner``, and ``wall_time_s`` and
+    ``runs_per_second`` of this call's runs.
 
     Raises:
         CampaignInterrupted: Ctrl-C (``journal`` keeps what finished).
@@ -595,32 +660,36 @@ def run_campaign(
             campaign, or is damaged.
         ValueError: a bad argument.
     """
-    _check_campaign(robot, trials, seed, duration)
+    variants = _check_campaign(robot, trials, seed, duration, variants)
     if resume and journal is None:
         raise ValueError("resume needs a journal")
-    before: dict[int, TrialOutcome] = {}
+    everything = [(i, v) for i in range(trials) for v in variants]
+    total = len(everything)
+    before: dict[RunKey, TrialOutcome] = {}
     log = None
     if journal is not None:
-        identity = CampaignIdentity.of(robot, seed, duration, trials)
+        identity = CampaignIdentity.of(robot, seed, duration, trials, variants)
         log, contents = open_journal(journal, identity, resume=resume)
-        before = {i: o for i, o in contents.outcomes.items() if 0 <= i < trials}
+        wanted = set(everything)
+        before = {k: o for k, o in contents.outcomes.items() if k in wanted}
         if contents.dropped_partial_line:
             (report or _logger.warning)(
                 f"dropped the half-written last line of the journal {journal}"
             )
-    todo = [i for i in range(trials) if i not in before or not before[i].done]
+    todo = [k for k in everything if k not in before or not before[k].done]
 
     def carried(o: TrialOutcome) -> TrialOutcome:
         """``o`` with the attempts of the journal's lost outcome added."""
-        if o.index not in before:
+        if o.key not in before:
             return o
-        return dataclasses.replace(o, attempts=o.attempts + before[o.index].attempts)
+        return dataclasses.replace(o, attempts=o.attempts + before[o.key].attempts)
 
     common = dict(
         seed=seed,
         duration=duration,
+        variants=variants,
         progress=progress,
-        indices=todo,
+        runs=todo,
         on_outcome=None if log is None else lambda o: log.write(carried(o)),
         report=report,
         trial=trial,
@@ -646,18 +715,19 @@ def run_campaign(
         else:  # what it holds (Ctrl-C may have come between a write and its count)
             log.close()
             done = read_journal(journal).done
-        raise CampaignInterrupted(e.outcomes, done, trials, journal) from None
+        raise CampaignInterrupted(e.outcomes, done, total, journal) from None
     finally:
         if log is not None:
             log.close()
     wall = time.perf_counter() - t0
     outcomes = dict(before)
     for o in new:
-        outcomes[o.index] = carried(o).as_journaled()
-    ordered = [outcomes[i] for i in range(trials)]
+        outcomes[o.key] = carried(o).as_journaled()
+    ordered = [outcomes[k] for k in everything]
     summary = campaign_summary(
         robot,
         ordered,
+        variants,
         seed=seed,
         duration=duration,
         runner=runner,

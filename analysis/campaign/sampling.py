@@ -1,12 +1,13 @@
 """Sampling the campaign's trials, reproducible from ``(seed, index)`` alone.
 
-Each trial starts the ``paper`` controller at rest at a random posture and
-asks for a random goal pose inside the robot's Cartesian limits
-(``RobotInfo.task_speed_limit``): a minimum-jerk ``Move`` of ``MOVE_TIME``
-(1 s), longer where the goal is so far that the move's peak speed would pass
-the limit (up to about ``MAX_MOVE_TIME``), then a ``Hold`` for the rest of
-the trial (``DEFAULT_DURATION``, 4 s: a reachable goal is held for at least
-2 s; a shorter ``duration`` caps the move at 2/3 of it).
+Each trial starts the controller (each variant of the campaign in turn, on
+the same task) at rest at a random posture and asks for a random goal pose
+inside the robot's Cartesian limits (``RobotInfo.task_speed_limit``): a
+minimum-jerk ``Move`` of ``MOVE_TIME`` (1 s), longer where the goal is so
+far that the move's peak speed would pass the limit (up to about
+``MAX_MOVE_TIME``), then a ``Hold`` for the rest of the trial
+(``DEFAULT_DURATION``, 4 s: a reachable goal is held for at least 2 s; a
+shorter ``duration`` caps the move at 2/3 of it).
 
 Any worker can compute trial ``index``: its seed sequence is
 ``numpy.random.SeedSequence(seed, spawn_key=(index,))`` (the ``index``-th

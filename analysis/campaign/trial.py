@@ -1,7 +1,9 @@
-"""One trial of the campaign: simulated on a closed loop built once per
-process (and thread: the Python systems keep scratch plant contexts), with
-a fresh context per trial whose trajectory is set as a parameter
-(``ClosedLoop.set_trajectory``); measured with ``analysis.metrics``."""
+"""One trial of the campaign: trial ``index`` of campaign ``seed`` run with
+one controller variant, simulated on a closed loop built once per process
+(and thread: the Python systems keep scratch plant contexts) and variant,
+with a fresh context per trial whose trajectory is set as a parameter
+(``ClosedLoop.set_trajectory``); measured with ``analysis.metrics``. The
+sampled task depends on (seed, index) only, never on the variant."""
 
 from __future__ import annotations
 
@@ -21,16 +23,22 @@ from singularity_osc.analysis.campaign.sampling import (
     trial_trajectory,
 )
 from singularity_osc.analysis.campaign.sign_flips import check_ticks, sign_flip_check
-from singularity_osc.analysis.metrics import summarize_log
+from singularity_osc.analysis.metrics import (
+    REACH_ORIENTATION_TOLERANCE,
+    REACH_POSITION_TOLERANCE,
+    summarize_log,
+)
+from singularity_osc.analysis.outputs import json_ready
 from singularity_osc.analysis.run import check_duration, collect_log, logged_signals
 from singularity_osc.core.classification import ClassifierParams
+from singularity_osc.core.osc import VARIANTS
 from singularity_osc.core.task_control import pose_error
 from singularity_osc.diagrams.closed_loop import ClosedLoop, MakeClosedLoop
-from singularity_osc.diagrams.scenarios import Scenario
+from singularity_osc.diagrams.scenarios import Scenario, check_variant
 from singularity_osc.models import get_robot_spec
 
 # Per-trial keys that depend on the machine, not on (robot, seed, index,
-# duration): everything else of a trial dict is reproducible.
+# duration, variant): everything else of a trial dict is reproducible.
 TIMING_KEYS = ("wall_time_s", "build_time_s")
 # The metrics of ``summarize_log`` that a trial dict carries as they are.
 _METRICS = (
@@ -43,11 +51,49 @@ _METRICS = (
     "max_torque_step_joint",
     "max_torque_step_time",
     "max_torque_step_event",
+    "command_steps_over_limit",
+    "command_over_limit_ticks",
     "max_command_step",
+    "max_command_step_joint",
+    "max_command_step_time",
+    "max_command_step_event",
+    "command_step_p999_max",
+    "rate_limited_ticks",
+    "max_velocity_ratio",
+    "velocity_limit_ticks",
     "max_joint_limit_excess",
     "joint_limit_violation",
     "joints_at_limit",
+    "at_limit_ticks",
+    "activation_zone_ticks",
+    "settle_time",
+    "position_error_nonsingular_rms_inside",
+    "position_error_nonsingular_rms_exit",
 )
+# The variant whose trials run the classifier's sign-flip check: the check
+# is of the classifier, not of the variant, so it runs once per trial index.
+SIGN_FLIP_VARIANT = "paper"
+
+
+def check_variants(variants) -> tuple[str, ...]:
+    """``variants`` (names of ``core.osc.VARIANTS``, at least one, each
+    once) in ``VARIANTS`` order, else a ValueError that names the problem."""
+    if isinstance(variants, str):
+        raise ValueError(
+            f"variants must be a sequence of controller names, got the string "
+            f"{variants!r}"
+        )
+    variants = tuple(variants)
+    if not variants:
+        raise ValueError("variants must name at least one controller")
+    for v in variants:
+        if v not in VARIANTS:
+            raise ValueError(
+                f"unknown controller {v!r}; choose from {', '.join(VARIANTS)}"
+            )
+        if variants.count(v) > 1:
+            raise ValueError(f"controller {v!r} is given more than once")
+    return tuple(v for v in VARIANTS if v in variants)
 
 
 @dataclasses.dataclass
@@ -56,11 +102,11 @@ class _CachedLoop:
     build_time: float  # [s]
 
 
-def _loop(robot: str) -> tuple[_CachedLoop, bool]:
-    """This process's closed loop of ``robot`` (the ``paper`` controller
-    with the library defaults) and whether it was built now."""
+def _loop(robot: str, variant: str) -> tuple[_CachedLoop, bool]:
+    """This process's closed loop of ``robot`` with controller ``variant``
+    (the library defaults) and whether it was built now."""
     cache = process_cache()
-    key = ("loop", robot)
+    key = ("loop", robot, variant)
     built = key not in cache
     if built:
         t0 = time.perf_counter()
@@ -69,7 +115,7 @@ def _loop(robot: str) -> tuple[_CachedLoop, bool]:
             robot=robot,
             q0=list(get_robot_spec(robot).nominal_q),
         )
-        loop = MakeClosedLoop(scenario, variant="paper", log=logged_signals("paper"))
+        loop = MakeClosedLoop(scenario, variant=variant, log=logged_signals(variant))
         cache[key] = _CachedLoop(loop, time.perf_counter() - t0)
     return cache[key], built
 
@@ -89,14 +135,20 @@ class TrialRun:
 
 
 def simulate_trial(
-    robot: str, seed: int, index: int, duration: float = DEFAULT_DURATION
+    robot: str,
+    seed: int,
+    index: int,
+    duration: float = DEFAULT_DURATION,
+    variant: str = "paper",
 ) -> TrialRun:
-    """Simulates trial ``index`` of campaign ``seed`` from rest at its q0 for
-    ``duration`` [s]. An exception of the simulation (a diverged run) is
-    caught: the logs up to it are returned with ``error``."""
+    """Simulates trial ``index`` of campaign ``seed`` with controller
+    ``variant`` from rest at its q0 for ``duration`` [s]. An exception of the
+    simulation (a diverged run) is caught: the logs up to it are returned
+    with ``error``."""
     check_duration(duration)
+    check_variant(variant)
     spec = sample_trial(robot, seed, index)
-    cached, built = _loop(robot)
+    cached, built = _loop(robot, variant)
     loop = cached.loop
     context = loop.diagram.CreateDefaultContext()
     loop.set_trajectory(context, trial_trajectory(spec, duration))
@@ -117,13 +169,21 @@ def simulate_trial(
 
 
 def run_trial(
-    robot: str, seed: int, index: int, duration: float = DEFAULT_DURATION
+    robot: str,
+    seed: int,
+    index: int,
+    duration: float = DEFAULT_DURATION,
+    variant: str = "paper",
 ) -> dict:
-    """Simulates trial ``index`` of campaign ``seed`` for ``duration`` [s].
+    """Simulates trial ``index`` of campaign ``seed`` for ``duration`` [s]
+    with controller ``variant`` (``core.osc.VARIANTS``); the task (start,
+    goal) is that of (seed, index), the same for every variant.
 
-    Returns a dict of plain Python values (JSON- and pickle-ready):
+    Returns a dict of plain Python values (JSON- and pickle-ready: NaN and
+    infinities are None, as the journal stores them):
 
-    - ``robot``, ``seed``, ``index``, ``duration``;
+    - ``robot``, ``controller`` (the variant), ``seed``, ``index``,
+      ``duration``;
     - ``start_family`` (None: uniform), ``start_singular``,
       ``goal_reachable``, ``q0`` [rad], ``goal_position`` [m],
       ``goal_quaternion_wxyz``;
@@ -133,23 +193,31 @@ def run_trial(
     - ``any_nan``: a non-finite q, v or applied torque at a logged tick, or
       an exception;
     - the metrics of ``analysis.metrics.summarize_log`` named in
-      ``_METRICS`` (their definitions are there);
+      ``_METRICS`` (their definitions are there; ``max_command_step*`` and
+      ``command_*`` are of the command before the rate limiter,
+      ``max_torque_step*`` of the applied torque);
     - ``saturated_tick_fraction``: its ``ticks_at_torque_limit_fraction``;
       ``velocity_limit_exceeded``: its ``joint_velocity_limit_exceeded``;
     - ``final_position_error`` [m], ``final_orientation_error`` [rad]: of
       the task pose at the last logged q from the goal pose
-      (``core.task_control.pose_error``);
+      (``core.task_control.pose_error``; None when that q is not finite);
+      ``goal_reached``: both within ``REACH_POSITION_TOLERANCE`` and
+      ``REACH_ORIENTATION_TOLERANCE`` (1 mm, 0.01 rad) and no NaN;
     - ``sign_flip_checks``, ``verdict_changes``: see
       ``sign_flips.sign_flip_check`` (at the states of
-      ``sign_flips.check_ticks``);
+      ``sign_flips.check_ticks``); run in the ``SIGN_FLIP_VARIANT``
+      (``paper``) trial only, 0 and 0 in the others (the check is of the
+      classifier, once per trial index);
     - ``wall_time_s`` (the whole call), ``build_time_s`` (building the
       closed loop, 0 when cached): the only machine-dependent keys.
     """
     t_start = time.perf_counter()
-    run = simulate_trial(robot, seed, index, duration)
+    run = simulate_trial(robot, seed, index, duration, variant)
     spec, log = run.spec, run.log
     model = robot_model(robot)
     q, v = log["q"], log["v"]
+    # TODO(lead): activation_zone=<the loop's controller params>.joint_limits
+    # .activation_zone
     metrics = summarize_log(
         log, run.loop.robot, run.loop.scenario.controller_params.control_period
     )
@@ -157,12 +225,25 @@ def run_trial(
     e = np.full(6, np.nan)
     if len(q) and np.all(np.isfinite(q[-1])):
         e = pose_error(task_pose(model, q[-1]), spec.X_goal)
-    flip_rng = generators(seed, index)[1]
-    ok = np.all(np.isfinite(np.hstack([q, v])), axis=1)
-    ticks = [k for k in check_ticks(log["in_neighbourhood"]) if ok[k]]
-    checks, changes = sign_flip_check(model, q, v, ticks, ClassifierParams(), flip_rng)
-    return {
+    checks, changes = 0, 0
+    if variant == SIGN_FLIP_VARIANT:
+        flip_rng = generators(seed, index)[1]
+        ok = np.all(np.isfinite(np.hstack([q, v])), axis=1)
+        ticks = [k for k in check_ticks(log["in_neighbourhood"]) if ok[k]]
+        checks, changes = sign_flip_check(
+            model,
+            q,
+            v,
+            ticks,
+            ClassifierParams(),  # TODO(lead): robot's classifier params
+            flip_rng,
+        )
+    any_nan = metrics["any_nan"] or run.error is not None
+    position_error = float(np.linalg.norm(e[:3]))
+    orientation_error = float(np.linalg.norm(e[3:]))
+    trial = {
         "robot": robot,
+        "controller": variant,
         "seed": int(seed),
         "index": int(index),
         "duration": float(duration),
@@ -174,14 +255,20 @@ def run_trial(
         "goal_quaternion_wxyz": spec.X_goal.rotation().ToQuaternion().wxyz().tolist(),
         "error": run.error,
         "ticks": len(q),
-        "any_nan": metrics["any_nan"] or run.error is not None,
+        "any_nan": any_nan,
         **{key: metrics[key] for key in _METRICS},
         "saturated_tick_fraction": metrics["ticks_at_torque_limit_fraction"],
         "velocity_limit_exceeded": metrics["joint_velocity_limit_exceeded"],
-        "final_position_error": float(np.linalg.norm(e[:3])),
-        "final_orientation_error": float(np.linalg.norm(e[3:])),
+        "final_position_error": position_error,
+        "final_orientation_error": orientation_error,
+        "goal_reached": bool(
+            not any_nan
+            and position_error <= REACH_POSITION_TOLERANCE
+            and orientation_error <= REACH_ORIENTATION_TOLERANCE
+        ),
         "sign_flip_checks": checks,
         "verdict_changes": changes,
         "wall_time_s": time.perf_counter() - t_start,
         "build_time_s": run.build_time,
     }
+    return json_ready(trial)

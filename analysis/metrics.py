@@ -500,8 +500,12 @@ def summarize(run: SimulationRun) -> dict:
     loop = run.loop
     scenario = loop.scenario
     params = scenario.controller_params
-    # TODO(lead): activation_zone=params.joint_limits.activation_zone
-    metrics = summarize_log(run.log, loop.robot, params.control_period)
+    metrics = summarize_log(
+        run.log,
+        loop.robot,
+        params.control_period,
+        activation_zone=params.joint_limits.activation_zone,
+    )
     j = scenario.paper_joint
     return {
         "scenario": scenario.name,

@@ -114,13 +114,14 @@ class TorqueRateLimiter(LeafSystem):
     def _calc_limited(self, context: Context, value) -> None:
         command = eval_finite(self._command, context)
         state = context.get_discrete_state(self._state).value()
-        if state[0] < 0.5:
-            value.set_value((command, np.zeros(len(command), dtype=bool)))
-            return
+        # Read (and checked) at every tick, the first included.
         if self._applied.HasValue(context):
             applied = eval_finite(self._applied, context)
         else:
             applied = state[1:]
+        if state[0] < 0.5:
+            value.set_value((command, np.zeros(len(command), dtype=bool)))
+            return
         value.set_value(limit_rate(command, applied, self._step))
 
     def _update(self, context: Context, state: State) -> None:

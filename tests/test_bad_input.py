@@ -23,26 +23,33 @@ from robot_cases import robot_plant
 
 from singularity_osc import cli
 from singularity_osc.analysis import run
-from singularity_osc.core.classification import ClassifierParams, classify_quantities
+from singularity_osc.core.classification import ClassifierParams
+from singularity_osc.core.classification_blend import ClassifierMemory, classify_tick
+from singularity_osc.core.constraints import JointLimitParams
 from singularity_osc.core.degenerate import SearchOptions
 from singularity_osc.core.osc import VARIANTS, OscParams
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.core.strategies import Type1Params, Type2Params
+from singularity_osc.core.strategy_weights import WeightParams
 from singularity_osc.core.task_control import ExitTransitionParams, TaskGains
-from singularity_osc.core.task_split import task_split
 from singularity_osc.core.trajectories import Hold, TaskTrajectory
-from singularity_osc.diagrams.controller import ControllerParams, MakeController
+from singularity_osc.diagrams.controller import (
+    ControllerParams,
+    MakeController,
+    default_controller_params,
+)
 from singularity_osc.diagrams.scenarios import LoadScenario
 from singularity_osc.models import add_robot, get_robot_spec, make_robot_plant
 from singularity_osc.models.puma560 import NAMED_POSES as PUMA_POSES
-from singularity_osc.systems.exit_transition import ExitTransition
 from singularity_osc.systems.gravity_compensation import GravityCompensation
+from singularity_osc.systems.joint_limits import JointLimits
 from singularity_osc.systems.osc_torque import OscTorque
 from singularity_osc.systems.robot_model import RobotModel
 from singularity_osc.systems.singularity_classifier import SingularityClassifier
 from singularity_osc.systems.strategies import Type1Strategy, Type2Strategy
-from singularity_osc.systems.task_control import TaskControl
+from singularity_osc.systems.task_command import TaskCommand
 from singularity_osc.systems.task_trajectory import TaskTrajectorySource
+from singularity_osc.systems.torque_rate_limiter import TorqueRateLimiter
 
 PUMA = "puma560"
 F_STAR = np.array([0.8, -0.4, 1.1, 0.3, -0.5, 0.2])
@@ -64,17 +71,21 @@ def state(pose: str) -> np.ndarray:
     return np.concatenate([PUMA_POSES[pose], np.full(6, 0.1)])
 
 
+PARAMS = default_controller_params(PUMA)
+
+
 @functools.cache
 def quantities(pose: str):
-    """(RobotQuantities, Classification, TaskSplit or None) at a PUMA pose."""
+    """(RobotQuantities, TickClassification) at a PUMA pose."""
     plant, info = puma()
     context = plant.CreateDefaultContext()
     x = state(pose)
     plant.SetPositionsAndVelocities(context, x)
     rq = compute_robot_quantities(plant, context, info.task_frame, state=x)
-    c = classify_quantities(rq, ClassifierParams())
-    split = task_split(c, rq.U, rq.J, rq.A_inv, rq.Lambda_inv) if c.directions else None
-    return rq, c, split
+    tick = classify_tick(
+        rq, PARAMS.classifier, PARAMS.weights, ClassifierMemory.empty(), 1e-3
+    )
+    return rq, tick
 
 
 def goal(rq) -> RigidTransform:
@@ -104,9 +115,9 @@ def gravity_compensation():
     return fix(s, s.CreateDefaultContext(), estimated_state=state("qn"))
 
 
-def task_control():
-    rq = quantities("qn")[0]
-    s = TaskControl()
+def task_command(pose: str):
+    rq, tick = quantities(pose)
+    s = TaskCommand()
     return fix(
         s,
         s.CreateDefaultContext(),
@@ -114,49 +125,49 @@ def task_control():
         desired_pose=goal(rq),
         desired_velocity=ZERO6,
         desired_acceleration=ZERO6,
+        classification=tick,
     )
-
-
-def exit_transition(mode: str):
-    rq = quantities("qn")[0]
-    s = ExitTransition(TaskGains(), ExitTransitionParams())
-    context = s.CreateDefaultContext()
-    fix(
-        s,
-        context,
-        robot_quantities=rq,
-        in_neighbourhood=[0.0],
-        desired_pose=goal(rq),
-        pd_task_command=F_STAR,
-        desired_velocity=ZERO6,
-    )
-    if mode == "exit":
-        # [mode, v_max_translation, v_max_rotation, was_in_neighbourhood]
-        context.SetDiscreteState([1.0, 0.2, 0.5, 0.0])
-    return s, context
 
 
 def strategy(cls, pose: str):
-    rq, c, split = quantities(pose)
-    s = cls(6)
+    rq, tick = quantities(pose)
+    info = puma()[1]
+    s = (
+        Type1Strategy(6, PARAMS.type1, info.q_lower, info.q_upper)
+        if cls is Type1Strategy
+        else Type2Strategy(6, PARAMS.type2)
+    )
     return fix(
         s,
         s.CreateDefaultContext(),
         robot_quantities=rq,
-        classification=c,
-        task_split=split,
+        classification=tick,
         task_command=F_STAR,
     )
 
 
 def osc_torque(variant: str):
-    rq = quantities("qn")[0]
-    s = OscTorque(puma()[1], variant=variant)
+    rq, tick = quantities("qn")
+    s = OscTorque(6, puma()[1].nominal_q, variant=variant)
     context = s.CreateDefaultContext()
     fix(s, context, robot_quantities=rq, task_command=F_STAR)
     if variant == "paper":
-        fix(s, context, task_split=None, type1_tasks=(), type2_tasks=())
+        fix(s, context, classification=tick, type1_tasks=(), type2_tasks=())
     return s, context
+
+
+def joint_limits():
+    rq = quantities("qn")[0]
+    info = puma()[1]
+    s = JointLimits(info.q_lower, info.q_upper, info.v_limit, info.torque_limit)
+    return fix(s, s.CreateDefaultContext(), robot_quantities=rq, torque_command=rq.g)
+
+
+def rate_limiter():
+    s = TorqueRateLimiter(np.full(6, 100.0))
+    return fix(
+        s, s.CreateDefaultContext(), torque_command=ZERO6, applied_actuation=ZERO6
+    )
 
 
 def controller(variant: str):
@@ -168,6 +179,7 @@ def controller(variant: str):
         desired_pose=goal(quantities("qn")[0]),
         desired_velocity=ZERO6,
         desired_acceleration=ZERO6,
+        applied_actuation=ZERO6,
     )
 
 
@@ -175,14 +187,15 @@ def controller(variant: str):
 CASES = {
     "RobotModel": (robot_model, ("estimated_state",)),
     "GravityCompensation": (gravity_compensation, ("estimated_state",)),
-    "TaskControl": (task_control, ("desired_velocity", "desired_acceleration")),
     **{
-        f"ExitTransition[{mode}]": (
-            functools.partial(exit_transition, mode),
-            ("in_neighbourhood", "pd_task_command", "desired_velocity"),
+        f"TaskCommand[{pose}]": (
+            functools.partial(task_command, pose),
+            ("desired_velocity", "desired_acceleration"),
         )
-        for mode in ("normal", "exit")
+        for pose in ("qn", "elbow_lock")
     },
+    "JointLimits": (joint_limits, ("torque_command",)),
+    "TorqueRateLimiter": (rate_limiter, ("torque_command", "applied_actuation")),
     "Type1Strategy[elbow_lock]": (
         functools.partial(strategy, Type1Strategy, "elbow_lock"),
         ("task_command",),
@@ -206,7 +219,12 @@ CASES = {
     **{
         f"MakeController[{v}]": (
             functools.partial(controller, v),
-            ("estimated_state", "desired_velocity", "desired_acceleration"),
+            (
+                "estimated_state",
+                "desired_velocity",
+                "desired_acceleration",
+                "applied_actuation",
+            ),
         )
         for v in VARIANTS
     },
@@ -286,8 +304,9 @@ def test_wrong_length_vector_is_refused_naming_the_port(case, port, delta):
 # --- abstract inputs of the wrong kind ----------------------------------------------
 
 ROBOT_QUANTITIES_CASES = (
-    "TaskControl",
-    "ExitTransition[normal]",
+    "TaskCommand[qn]",
+    "TaskCommand[elbow_lock]",
+    "JointLimits",
     "Type1Strategy[elbow_lock]",
     "Type2Strategy[wrist_lock]",
     "OscTorque[paper]",
@@ -307,8 +326,7 @@ def test_classifier_rejects_wrong_quantities():
     context = s.CreateDefaultContext()
     port = s.get_input_port_robot_quantities()
     port.FixValue(context, "not quantities")
-    with pytest.raises(ValueError, match="input port 'robot_quantities' must carry"):
-        s.EvalUniquePeriodicDiscreteUpdate(context)
+    assert_rejected(s, context, "robot_quantities")
     # Quantities of a robot with another number of joints.
     plant, info = make_robot_plant("panda")
     plant_context = plant.CreateDefaultContext()
@@ -316,13 +334,22 @@ def test_classifier_rejects_wrong_quantities():
         context, compute_robot_quantities(plant, plant_context, info.task_frame)
     )
     with pytest.raises(ValueError, match="'robot_quantities' has 7 joints"):
-        s.EvalUniquePeriodicDiscreteUpdate(context)
+        s.get_output_port_classification().Eval(context)
 
 
-def test_strategy_rejects_a_missing_task_split():
-    system, context = CASES["Type1Strategy[elbow_lock]"][0]()
-    system.GetInputPort("task_split").FixValue(context, None)
-    assert_rejected(system, context, "task_split")
+@pytest.mark.parametrize(
+    "case",
+    [
+        "TaskCommand[elbow_lock]",
+        "Type1Strategy[elbow_lock]",
+        "Type2Strategy[wrist_lock]",
+        "OscTorque[paper]",
+    ],
+)
+def test_a_classification_of_the_wrong_kind(case):
+    system, context = CASES[case][0]()
+    system.GetInputPort("classification").FixValue(context, "not a classification")
+    assert_rejected(system, context, "classification")
 
 
 # --- malformed goals --------------------------------------------------------------
@@ -341,9 +368,8 @@ def bad_pose(kind: str) -> RigidTransform:
 
 
 GOAL_CASES = [
-    "TaskControl",
-    "ExitTransition[normal]",
-    "ExitTransition[exit]",
+    "TaskCommand[qn]",
+    "TaskCommand[elbow_lock]",
     "MakeController[paper]",
     "MakeController[plain]",
     "MakeController[damped]",
@@ -360,7 +386,13 @@ def test_malformed_desired_pose_is_rejected(case, kind):
 
 @pytest.mark.parametrize(
     "port",
-    ["estimated_state", "desired_pose", "desired_velocity", "desired_acceleration"],
+    [
+        "estimated_state",
+        "desired_pose",
+        "desired_velocity",
+        "desired_acceleration",
+        "applied_actuation",
+    ],
 )
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_controller_actuation_rejects_a_bad_input(variant, port):
@@ -372,7 +404,10 @@ def test_controller_actuation_rejects_a_bad_input(variant, port):
         value = np.array(p.Eval(context), dtype=float)
         value[1] = np.nan
         p.FixValue(context, value)
-    for name in ("actuation", "unsaturated_actuation", "torque_saturated"):
+    names = ["actuation", "rate_limited"]
+    if port != "applied_actuation":  # read by the rate limiter only
+        names += ["torque_command", "osc_torque", "torque_saturated"]
+    for name in names:
         with pytest.raises(ValueError, match=f"input port '{port}'"):
             system.GetOutputPort(name).Eval(context)
 
@@ -469,11 +504,24 @@ def test_bad_tool_offset_through_the_builders(call):
 def test_bad_constructor_arguments_of_the_systems():
     info = puma()[1]
     with pytest.raises(ValueError, match="q_nominal must be 6 finite numbers"):
-        OscTorque(info, q_nominal=[0.0] * 5)
+        OscTorque(6, q_nominal=[0.0] * 5)
     with pytest.raises(ValueError, match="q_nominal must be 6 finite numbers"):
         MakeController(PUMA, q_nominal=[0.0, 0.0, math.nan, 0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="variant must be one of"):
-        OscTorque(info, variant="pid")
+        OscTorque(6, info.nominal_q, variant="pid")
+    limits = (info.q_lower, info.q_upper, info.v_limit, info.torque_limit)
+    with pytest.raises(ValueError, match="JointLimits: v_limit must be positive"):
+        JointLimits(*limits[:2], -info.v_limit, limits[3])
+    with pytest.raises(ValueError, match="JointLimits: torque_limit must be a vector"):
+        JointLimits(*limits[:3], info.torque_limit[:5])
+    with pytest.raises(ValueError, match="JointLimits: q_lower and q_upper"):
+        JointLimits(info.q_lower[:5], *limits[1:])
+    with pytest.raises(ValueError, match=r"twice JointLimitParams\.position_margin"):
+        JointLimits(info.q_lower, info.q_lower + 0.05, *limits[2:])
+    with pytest.raises(ValueError, match="params must be JointLimitParams"):
+        JointLimits(*limits, params=TaskGains())
+    with pytest.raises(ValueError, match="TorqueRateLimiter: max_rate"):
+        TorqueRateLimiter([1.0, math.nan])
     with pytest.raises(ValueError, match="variant must be one of"):
         MakeController(PUMA, variant="pid")
     with pytest.raises(ValueError, match="num_joints must be an integer >= 6"):
@@ -484,10 +532,18 @@ def test_bad_constructor_arguments_of_the_systems():
 
 @pytest.mark.parametrize("period", [0.0, -1e-3, math.nan, math.inf])
 def test_non_positive_control_periods_of_the_systems(period):
-    with pytest.raises(ValueError, match=r"SingularityClassifier\.control_period"):
-        SingularityClassifier(6, control_period=period)
-    with pytest.raises(ValueError, match=r"Type2Strategy\.control_period"):
-        Type2Strategy(6, control_period=period)
+    for make, name in (
+        (
+            lambda: SingularityClassifier(6, control_period=period),
+            "SingularityClassifier",
+        ),
+        (lambda: Type2Strategy(6, control_period=period), "Type2Strategy"),
+        (lambda: TaskCommand(control_period=period), "TaskCommand"),
+        (lambda: OscTorque(6, np.zeros(6), control_period=period), "OscTorque"),
+        (lambda: TorqueRateLimiter([1.0], control_period=period), "TorqueRateLimiter"),
+    ):
+        with pytest.raises(ValueError, match=rf"{name}\.control_period"):
+            make()
 
 
 # --- parameter dataclasses -------------------------------------------------------
@@ -495,19 +551,28 @@ def test_non_positive_control_periods_of_the_systems(period):
 PARAMETER_CLASSES = (
     SearchOptions,
     ClassifierParams,
+    WeightParams,
     Type1Params,
     Type2Params,
     TaskGains,
     ExitTransitionParams,
     OscParams,
+    JointLimitParams,
     ControllerParams,
 )
 # Numeric fields whose valid range is not "positive": their own bad values.
 NOT_STRICTLY_POSITIVE = {
     ("ClassifierParams", "hysteresis"): (-0.1, math.nan, math.inf),  # >= 0
     ("ClassifierParams", "type_hysteresis"): (-0.1, 1.0, math.nan),  # [0, 1)
+    ("ClassifierParams", "type_blend_band"): (0.0, 1.0, -0.5, math.nan),  # (0, 1)
     ("ClassifierParams", "warm_start_overlap"): (0.0, -0.5, 1.5, math.nan),  # (0, 1]
-    ("Type1Params", "crossing_side"): (0, 2, math.nan),  # +1 or -1
+    ("ClassifierParams", "wide_degeneracy_gap"): (1e-3, 0.0, math.nan),  # >= narrow
+    ("ClassifierParams", "wide_zero_tolerance"): (1e-9, 0.0, math.nan),  # >= narrow
+    ("WeightParams", "inner"): (1.0, 0.0, math.nan),  # (0, 1)
+    ("WeightParams", "late_outer"): (0.1, 1.5, math.nan),  # (late_inner, 1]
+    ("Type1Params", "crossing_side"): (2, -2, math.nan),  # +1, -1 or 0
+    ("Type2Params", "alignment_floor"): (-1.0, math.nan, math.inf),  # >= 0
+    ("JointLimitParams", "velocity_fraction"): (0.0, 1.5, math.nan),  # (0, 1]
 }
 NO_VALIDATION: dict[tuple[str, str], str] = {}
 
@@ -559,7 +624,7 @@ def test_bad_parameter_is_rejected_naming_the_field(cls, name, bad):
 
 def test_bad_parameter_through_a_scenario_override():
     text = SCENARIO.replace(
-        "classifier: {degeneracy_gap: 0.05}", "classifier: {d_min: 0}"
+        "classifier: {degeneracy_gap: 0.008}", "classifier: {d_min: 0}"
     )
     with pytest.raises(ValueError, match=r"controller_params\.classifier: .*d_min"):
         LoadScenario(data=text)
@@ -578,7 +643,7 @@ trajectory:
 - {type: move, offset: [0.05, 0.0, 0.0], duration: 0.1}
 - {type: hold, duration: 0.1}
 controller_params:
-  classifier: {degeneracy_gap: 0.05}
+  classifier: {degeneracy_gap: 0.008}
 """
 
 
@@ -622,7 +687,7 @@ SCENARIO_ERRORS = [
     ),
     (
         "misspelled_nested_parameter",
-        edited("{degeneracy_gap: 0.05}", "{search: {rhobeg_: 0.5}}"),
+        edited("{degeneracy_gap: 0.008}", "{search: {rhobeg_: 0.5}}"),
         "unknown key 'rhobeg_' in controller_params.classifier.search",
     ),
     ("unknown_robot", edited("robot: puma560", "robot: kr6"), "unknown robot 'kr6'"),
@@ -630,7 +695,7 @@ SCENARIO_ERRORS = [
     ("bad_tool_offset", edited("[0.0, 0.0, 0.0]", "[0.0, 0.0]"), "tool_offset"),
     ("nan_goal", edited("[0.05, 0.0, 0.0]", "[.nan, 0.0, 0.0]"), "Move.offset"),
     ("zero_duration", edited("duration: 0.2", "duration: 0"), "duration"),
-    ("non_positive_parameter", edited("0.05}", "-0.05}"), "degeneracy_gap"),
+    ("non_positive_parameter", edited("0.008}", "-0.008}"), "degeneracy_gap"),
     ("not_a_number", edited("duration: 0.2", "duration: abc"), "duration"),
 ]
 
@@ -862,14 +927,9 @@ def test_unreachable_goal_stays_finite_within_torque_limits(unreachable_runs, va
     assert 1.5 < summary["position_error_final"] < 3.5
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="toward an unreachable goal the saturated torque spins the joints "
-    "up far beyond their velocity limits (no velocity limiting in any variant: "
-    "measured peak |q-dot| up to 35x v_limit (joint 7) within 0.2 s; "
-    "joint_velocity_limit_exceeded is true in summary.json)",
-)
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_unreachable_goal_stays_within_velocity_limits(unreachable_runs, variant):
-    summary, _ = unreachable_runs[variant]
+    # 3 m in 50 ms: the constraint layer slows what the arm cannot follow.
+    summary, log = unreachable_runs[variant]
     assert summary["joint_velocity_limit_exceeded"] is False
+    assert np.all(np.abs(log["v"]) <= np.array(summary["velocity_limit"]))

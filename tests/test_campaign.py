@@ -179,7 +179,9 @@ def test_sign_flip_check_counts_no_change_on_singular_postures():
     checks, changes = sign_flips.sign_flip_check(
         model, q, np.zeros_like(q), [0, 1], ClassifierParams(), np.random.default_rng(0)
     )
-    assert checks == 2 * sign_flips.FLIPS_PER_STATE
+    # Two states, each corner's parameters (the controller classifies with
+    # the four), FLIPS_PER_STATE flips each.
+    assert checks == 2 * 4 * sign_flips.FLIPS_PER_STATE
     assert changes == 0
 
 

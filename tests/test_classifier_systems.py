@@ -1,7 +1,7 @@
 """``RobotModel`` and ``SingularityClassifier`` as Drake systems: every output
-against the plain functions (``compute_robot_quantities``, ``classify``,
-``task_split``), port contracts, input validation, and the tick timing inside
-a ``Simulator``."""
+against the plain functions (``compute_robot_quantities``,
+``classify_tick``), port contracts, input validation, and the tick timing
+inside a ``Simulator``."""
 
 import dataclasses
 
@@ -15,17 +15,19 @@ from pydrake.systems.primitives import LogVectorOutput
 from robot_cases import robot_plant
 
 from singularity_osc.bench.timing import CallTimer, instrument
-from singularity_osc.core.classification import (
-    NUM_TASK_DIRECTIONS,
-    Classification,
-    ClassifierParams,
-    classify,
+from singularity_osc.core.classification import Classification
+from singularity_osc.core.classification_blend import (
+    ClassifierMemory,
+    TickClassification,
+    classify_tick,
 )
 from singularity_osc.core.robot_quantities import (
     RobotQuantities,
     compute_robot_quantities,
 )
-from singularity_osc.core.task_split import TaskSplit, task_split
+from singularity_osc.core.singular_directions import per_slot, slot_directions
+from singularity_osc.core.strategy_weights import weight_of
+from singularity_osc.diagrams.controller import default_controller_params
 from singularity_osc.models import add_robot, make_robot_plant
 from singularity_osc.models.panda import Q_AXES137, Q_OUTSTRETCHED, Q_READY
 from singularity_osc.models.puma560 import NAMED_POSES as PUMA_POSES
@@ -43,14 +45,14 @@ POSES = {
 }
 VECTOR_PORTS = {
     "in_neighbourhood": 1,
-    "singular_values": 6,
-    "lambda_per_direction": 6,
     "singular_types": 6,
     "singular_sigma": 6,
     "singular_lambda": 6,
     "singular_d_s": 6,
+    "singular_weights": 6,
     "singular_directions": 36,
 }
+DT = 1e-3
 
 
 def state(name, q, seed=0):
@@ -85,6 +87,7 @@ QUANTITIES = (
     "V",
     "Lambda_inv",
     "lambda_dir",
+    "eigenvalues",
 )
 
 
@@ -98,39 +101,14 @@ def assert_same_quantities(a: RobotQuantities, b: RobotQuantities):
         np.testing.assert_allclose(x, y, rtol=0, atol=1e-12, err_msg=name)
 
 
-def assert_same_classification(a: Classification, b: Classification):
-    np.testing.assert_allclose(a.sigma, b.sigma, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(a.lambda_dir, b.lambda_dir, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(a.singular_mask, b.singular_mask)
-    assert a.lambda_min == b.lambda_min
-    assert len(a.directions) == len(b.directions)
-    for x, y in zip(a.directions, b.directions, strict=True):
-        assert (x.slot, x.kind, x.degenerate, x.at_zero) == (
-            y.slot,
-            y.kind,
-            y.degenerate,
-            y.at_zero,
-        )
-        for name in ("sigma", "lam", "d_s", "u", "v", "grad_sigma"):
-            np.testing.assert_allclose(
-                getattr(x, name), getattr(y, name), rtol=0, atol=1e-12, err_msg=name
-            )
+def robot_params(name):
+    return default_controller_params(name)
 
 
-DEFAULT_PARAMS = ClassifierParams()
-
-
-def plain_classify(rq, params=DEFAULT_PARAMS, previous=()):
-    return classify(
-        J=rq.J,
-        H=rq.H,
-        U=rq.U,
-        sigma=rq.sigma,
-        V=rq.V,
-        Lambda_inv=rq.Lambda_inv,
-        lambda_dir=rq.lambda_dir,
-        params=params,
-        previous=previous,
+def expected_tick(name, rq, memory=None):
+    p = robot_params(name)
+    return classify_tick(
+        rq, p.classifier, p.weights, memory or ClassifierMemory.empty(), DT
     )
 
 
@@ -150,16 +128,21 @@ def make_robot_model(name):
     return dut, dut.CreateDefaultContext()
 
 
-def make_classifier(num_joints, rq=None):
-    dut = SingularityClassifier(num_joints)
-    context = dut.CreateDefaultContext()
+def make_classifier(name, rq=None):
+    p = robot_params(name)
+    n = robot_plant(name)[1].num_joints
+    dut = SingularityClassifier(n, p.classifier, p.weights, DT)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
     if rq is not None:
         dut.get_input_port_robot_quantities().FixValue(context, rq)
-    return dut, context
+    return dut, simulator, context
 
 
-def tick(dut, context):
-    context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
+def tick(simulator):
+    """Runs the periodic update at the context's time (the memory) and moves
+    to the next tick."""
+    simulator.AdvanceTo(simulator.get_context().get_time() + DT)
 
 
 # --- RobotModel -------------------------------------------------------------
@@ -196,9 +179,10 @@ def test_robot_model_outputs_match_compute_robot_quantities(pose):
     np.testing.assert_allclose(
         dut.get_output_port_singular_values().Eval(context), ref.sigma, atol=1e-12
     )
+    # lambda_i of each SVD direction: the eigenvalue of the same rank.
     np.testing.assert_allclose(
         dut.get_output_port_lambda_per_direction().Eval(context),
-        ref.lambda_dir,
+        np.sort(np.linalg.eigvalsh(ref.Lambda_inv))[::-1].clip(0),
         atol=1e-12,
     )
     # One cache entry: consumers get the same object until the state changes.
@@ -245,117 +229,131 @@ def test_robot_model_refuses_bad_plants():
 # --- SingularityClassifier ---------------------------------------------------
 
 
-@pytest.mark.parametrize("n", [6, 7])
-def test_classifier_ports_and_feedthrough(n):
-    dut, _ = make_classifier(n)
+@pytest.mark.parametrize("name", ["puma560", "panda"])
+def test_classifier_ports_and_feedthrough(name):
+    dut, _, _ = make_classifier(name)
     inputs, outputs = port_names(dut)
     assert inputs == ["robot_quantities"]
-    assert outputs == ["classification", "task_split", *VECTOR_PORTS]
-    for name, size in VECTOR_PORTS.items():
-        assert dut.GetOutputPort(name).size() == size
-    for name in ("classification", "task_split"):
-        assert dut.GetOutputPort(name).get_data_type() == PortDataType.kAbstractValued
-    # The vector outputs and the classification read the discrete state only;
-    # task_split also uses the current quantities.
-    for o in range(dut.num_output_ports()):
-        expected = dut.get_output_port(o).get_name() == "task_split"
-        assert dut.HasDirectFeedthrough(0, o) == expected
-
-
-def check_outputs(dut, context, expected: Classification, rq):
-    assert_same_classification(
-        dut.get_output_port_classification().Eval(context), expected
+    assert outputs == ["classification", *VECTOR_PORTS]
+    for port, size in VECTOR_PORTS.items():
+        assert dut.GetOutputPort(port).size() == size
+    assert dut.get_output_port_classification().get_data_type() == (
+        PortDataType.kAbstractValued
     )
-    types, sigma, lam, d_s = (np.zeros(NUM_TASK_DIRECTIONS) for _ in range(4))
-    directions = np.zeros((NUM_TASK_DIRECTIONS, 6))
-    for d in expected.directions:
-        types[d.slot], sigma[d.slot], lam[d.slot], d_s[d.slot] = (
-            d.kind,
-            d.sigma,
-            d.lam,
-            d.d_s,
+    # This tick's classification: every output depends on the quantities.
+    for o in range(dut.num_output_ports()):
+        assert dut.HasDirectFeedthrough(0, o)
+
+
+def assert_same_classification(a: Classification, b: Classification):
+    np.testing.assert_allclose(a.sigma, b.sigma, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.eigenvalues, b.eigenvalues, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(a.singular_mask, b.singular_mask)
+    assert a.lambda_min == b.lambda_min
+    assert len(a.directions) == len(b.directions)
+    for x, y in zip(a.directions, b.directions, strict=True):
+        assert (x.slot, x.kind, x.degenerate, x.at_zero) == (
+            y.slot,
+            y.kind,
+            y.degenerate,
+            y.at_zero,
         )
-        directions[d.slot] = d.u
+        for field in ("sigma", "lam", "d_s", "u", "v", "grad_sigma"):
+            np.testing.assert_allclose(
+                getattr(x, field), getattr(y, field), rtol=0, atol=1e-10, err_msg=field
+            )
+
+
+def check_outputs(dut, context, expected: TickClassification):
+    tick_ = dut.get_output_port_classification().Eval(context)
+    assert isinstance(tick_, TickClassification)
+    assert [c.key for c in tick_.corners] == [c.key for c in expected.corners]
+    for a, b in zip(tick_.corners, expected.corners, strict=True):
+        assert_same_classification(a.classification, b.classification)
+        assert a.share == pytest.approx(b.share, abs=1e-12)
+        np.testing.assert_allclose(a.weights, b.weights, atol=1e-12)
+        np.testing.assert_allclose(a.type1_shares, b.type1_shares, atol=1e-12)
+        assert (a.split is None) == (b.split is None)
+        if a.split is not None:
+            np.testing.assert_allclose(a.split.N_ns, b.split.N_ns, atol=1e-10)
+    np.testing.assert_allclose(
+        tick_.rank_weights, expected.rank_weights, atol=1e-12, equal_nan=True
+    )
+    primary = expected.classification.directions
     vectors = {
-        "in_neighbourhood": [float(bool(expected.directions))],
-        "singular_values": expected.sigma,
-        "lambda_per_direction": expected.lambda_dir,
-        "singular_types": types,
-        "singular_sigma": sigma,
-        "singular_lambda": lam,
-        "singular_d_s": d_s,
-        "singular_directions": directions.ravel(),
+        "in_neighbourhood": [float(expected.count > 0)],
+        "singular_types": per_slot(primary, lambda d: d.kind),
+        "singular_sigma": per_slot(primary, lambda d: d.sigma),
+        "singular_lambda": per_slot(primary, lambda d: d.lam),
+        "singular_d_s": per_slot(primary, lambda d: d.d_s),
+        "singular_weights": per_slot(
+            primary,
+            lambda d: weight_of(expected.rank_weights, expected.eigenvalues, d.lam),
+        ),
+        "singular_directions": slot_directions(primary),
     }
-    for name, value in vectors.items():
+    for port, value in vectors.items():
         np.testing.assert_allclose(
-            dut.GetOutputPort(name).Eval(context), value, rtol=0, atol=1e-12
-        )
-    split = dut.get_output_port_task_split().Eval(context)
-    if not expected.directions:
-        assert split is None
-        return
-    assert isinstance(split, TaskSplit)
-    ref = task_split(expected, rq.U, rq.J, rq.A_inv, rq.Lambda_inv)
-    for field in dataclasses.fields(TaskSplit):
-        np.testing.assert_allclose(
-            getattr(split, field.name), getattr(ref, field.name), atol=1e-12
+            dut.GetOutputPort(port).Eval(context), value, rtol=0, atol=1e-10
         )
 
 
 @pytest.mark.parametrize("pose", POSES)
-def test_classifier_outputs_match_classify_over_two_ticks(pose):
+def test_classifier_outputs_match_classify_tick_over_two_ticks(pose):
     name, q = POSES[pose]
     rq1 = reference_quantities(name, state(name, q))
-    dut, context = make_classifier(len(q), rq1)
-    # Before any update the state is empty: no direction, zero vectors.
-    assert dut.get_output_port_classification().Eval(context).directions == ()
-    tick(dut, context)
-    first = plain_classify(rq1)
-    check_outputs(dut, context, first, rq1)
-    # Second tick, 1e-4 rad away: the stored directions are the previous.
+    dut, simulator, context = make_classifier(name, rq1)
+    first = expected_tick(name, rq1)
+    check_outputs(dut, context, first)
+    assert dut.memory(context).directions == ((),) * 4  # nothing stored yet
+    tick(simulator)
+    # The update stored this tick's classification as the memory.
+    stored = dut.memory(context)
+    for a, b in zip(stored.directions, first.memory().directions, strict=True):
+        assert [(d.slot, d.kind) for d in a] == [(d.slot, d.kind) for d in b]
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_allclose(x.u, y.u, atol=1e-12)
+            np.testing.assert_allclose(x.v, y.v, atol=1e-12)
+    np.testing.assert_allclose(
+        stored.rank_weights, first.rank_weights, atol=0, equal_nan=True
+    )
+    # Second tick, 1e-4 rad away: classified with the first as the memory.
     rq2 = reference_quantities(name, state(name, np.asarray(q) + 1e-4, seed=2))
     dut.get_input_port_robot_quantities().FixValue(context, rq2)
-    tick(dut, context)
-    check_outputs(dut, context, plain_classify(rq2, previous=first.directions), rq2)
+    check_outputs(dut, context, expected_tick(name, rq2, first.memory()))
 
 
-def test_classifier_task_split_follows_the_current_quantities():
-    # task_split has direct feedthrough: new quantities, same stored
-    # directions, new split (no update in between).
-    name, q = POSES["puma_elbow"]
-    rq1 = reference_quantities(name, state(name, q))
-    dut, context = make_classifier(6, rq1)
-    tick(dut, context)
-    rq2 = reference_quantities(name, state(name, np.asarray(q) + 1e-3))
-    dut.get_input_port_robot_quantities().FixValue(context, rq2)
-    c = dut.get_output_port_classification().Eval(context)
-    split = dut.get_output_port_task_split().Eval(context)
-    np.testing.assert_allclose(
-        split.J_ns, task_split(c, rq2.U, rq2.J, rq2.A_inv, rq2.Lambda_inv).J_ns
-    )
-    assert not np.allclose(split.J_ns, rq1.U[:, :5].T @ rq1.J)
+@pytest.mark.parametrize(
+    ("pose", "inside"),
+    [("panda_regular", False), ("panda_outstretched", True), ("puma_double", True)],
+)
+def test_classifier_neighbourhood_is_the_eigenvalue_test(pose, inside):
+    """Inside iff an eigenvalue of J A^-1 J^T (computed here) is at most the
+    robot's lambda_min; the count is the number of such eigenvalues."""
+    name, q = POSES[pose]
+    rq = reference_quantities(name, state(name, q))
+    dut, _, context = make_classifier(name, rq)
+    eig = np.linalg.eigvalsh(rq.J @ np.linalg.solve(rq.A, rq.J.T))
+    count = int(np.sum(eig <= robot_params(name).classifier.lambda_min))
+    tick_ = dut.get_output_port_classification().Eval(context)
+    assert tick_.count == count
+    assert (count > 0) == inside
+    assert dut.get_output_port_in_neighbourhood().Eval(context)[0] == float(inside)
 
 
 def test_classifier_refuses_quantities_of_another_robot():
     rq = reference_quantities("panda", state("panda", Q_READY))
-    dut, context = make_classifier(6, rq)
+    dut, _, context = make_classifier("puma560", rq)
     with pytest.raises(
         ValueError, match=r"'robot_quantities' has 7 joints, expected 6"
     ):
-        dut.EvalUniquePeriodicDiscreteUpdate(context)
-    # task_split reads the input too (after a valid tick).
-    good = reference_quantities("puma560", state("puma560", PUMA_POSES["elbow_lock"]))
-    dut.get_input_port_robot_quantities().FixValue(context, good)
-    tick(dut, context)
-    dut.get_input_port_robot_quantities().FixValue(context, rq)
-    with pytest.raises(ValueError, match="'robot_quantities' has 7 joints"):
-        dut.get_output_port_task_split().Eval(context)
+        dut.get_output_port_classification().Eval(context)
 
 
 def test_classifier_refuses_an_input_that_is_not_robot_quantities():
-    dut, context = make_classifier(6, rq=np.zeros(6))
+    dut, _, context = make_classifier("puma560", rq=np.zeros(6))
     with pytest.raises(ValueError, match="'robot_quantities' must carry"):
-        dut.EvalUniquePeriodicDiscreteUpdate(context)
+        dut.get_output_port_in_neighbourhood().Eval(context)
 
 
 @pytest.mark.parametrize(
@@ -364,6 +362,7 @@ def test_classifier_refuses_an_input_that_is_not_robot_quantities():
         ({"num_joints": 5}, "num_joints"),
         ({"num_joints": 6.5}, "num_joints"),
         ({"num_joints": 6, "params": {"lambda_min": 0.01}}, "ClassifierParams"),
+        ({"num_joints": 6, "weights": 0.3}, "WeightParams"),
         ({"num_joints": 6, "control_period": 0.0}, "control_period"),
         ({"num_joints": 6, "control_period": float("nan")}, "control_period"),
     ],
@@ -378,15 +377,19 @@ def test_classifier_refuses_bad_arguments(kwargs, message):
 
 def test_simulator_classifies_once_per_tick_the_state_of_that_tick():
     builder = DiagramBuilder()
-    # The simulated robot: a discrete plant (1 ms), no SceneGraph.
+    # The simulated robot: a discrete plant (1 ms, sampled output ports as by
+    # default), no SceneGraph.
     plant = builder.AddSystem(MultibodyPlant(time_step=1e-3))
     add_robot(plant, "puma560")
     plant.Finalize()
     model_plant, info, _ = robot_plant("puma560")
     gravity = builder.AddSystem(GravityCompensation(make_robot_plant("puma560")[0]))
     model = builder.AddSystem(RobotModel(model_plant, info.task_frame))
-    with instrument([SingularityClassifier]):  # to count its updates
-        dut = builder.AddNamedSystem("classifier", SingularityClassifier(6))
+    p = robot_params("puma560")
+    with instrument([SingularityClassifier]):  # to count its classifications
+        dut = builder.AddNamedSystem(
+            "classifier", SingularityClassifier(6, p.classifier, p.weights)
+        )
     builder.Connect(plant.get_state_output_port(), gravity.get_input_port())
     builder.Connect(gravity.get_output_port(), plant.get_actuation_input_port())
     builder.Connect(plant.get_state_output_port(), model.get_input_port())
@@ -402,43 +405,51 @@ def test_simulator_classifies_once_per_tick_the_state_of_that_tick():
     simulator = Simulator(diagram)
     root = simulator.get_mutable_context()
     # Start at the double zero, coasting (gravity is compensated) out of it:
-    # the classification changes every tick (degenerate, then two simple
-    # values), so a stale or repeated update would show.
+    # the classification changes every tick, so a stale or repeated
+    # classification would show.
     x0 = np.concatenate(
         [PUMA_POSES["elbow_wrist_double"], [0.0, 0.0, 0.4, 0.0, 0.6, 0.0]]
     )
     plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(root), x0)
-    with CallTimer(kinds=("update",)) as timer:
+    with CallTimer() as timer:
         simulator.AdvanceTo(0.05)
 
-    # Once per tick: the initialization update, then t = 0, 1, ..., 49 ms.
-    times = [c.time for c in timer.calls if c.system == "classifier"]
-    np.testing.assert_allclose(times, [0.0, *np.arange(50) * 1e-3], atol=1e-12)
+    # One classification per tick, t = 0, 1, ..., 49 ms, and the one at 50 ms
+    # that the last logger sample reads.
+    times = [
+        c.time
+        for c in timer.calls
+        if c.system == "classifier" and c.callback.endswith("._calc_tick")
+    ]
+    np.testing.assert_allclose(times, np.arange(51) * 1e-3, atol=1e-12)
     X = state_log.FindLog(simulator.get_context())
     logged = {name: log.FindLog(simulator.get_context()) for name, log in logs.items()}
     assert X.sample_times().shape == (51,)
     np.testing.assert_allclose(
         logged["singular_types"].sample_times(), X.sample_times(), atol=0
     )
-    # Each logged classification is classify() of the plant state logged at
-    # the same tick, with the previous tick's directions: no delay (Drake's
-    # discrete plant samples its outputs, so the update at t_k reads the state
-    # the plant is actuated from at t_k+1; see SingularityClassifier).
-    previous = ()
+    # Each logged classification is classify_tick() of the plant state logged
+    # at the same tick, with the memory of the previous tick: no delay.
+    memory = ClassifierMemory.empty()
     kinds_seen = set()
     for k, x in enumerate(X.data().T):
-        c = plain_classify(reference_quantities("puma560", x), previous=previous)
-        previous = c.directions
-        types, sigma, d_s = np.zeros((3, 6))
-        for d in c.directions:
-            types[d.slot], sigma[d.slot], d_s[d.slot] = d.kind, d.sigma, d.d_s
+        expected = expected_tick("puma560", reference_quantities("puma560", x), memory)
+        memory = expected.memory()
+        primary = expected.classification.directions
+        types = per_slot(primary, lambda d: d.kind)
         np.testing.assert_array_equal(logged["singular_types"].data()[:, k], types)
         np.testing.assert_allclose(
-            logged["singular_sigma"].data()[:, k], sigma, atol=1e-12
+            logged["singular_sigma"].data()[:, k],
+            per_slot(primary, lambda d: d.sigma),
+            atol=1e-12,
         )
-        np.testing.assert_allclose(logged["singular_d_s"].data()[:, k], d_s, atol=1e-12)
+        np.testing.assert_allclose(
+            logged["singular_d_s"].data()[:, k],
+            per_slot(primary, lambda d: d.d_s),
+            atol=1e-12,
+        )
         kinds_seen.add(tuple(types))
     # The state changed at every tick (the arm moves; sigma follows).
     assert np.all(np.any(np.diff(logged["singular_sigma"].data(), axis=1) != 0, axis=0))
     # Both directions, in the same slots, for the whole run.
-    assert kinds_seen == {(1.0, 2.0, 0.0, 0.0, 0.0, 0.0)}
+    assert kinds_seen == {(2.0, 1.0, 0.0, 0.0, 0.0, 0.0)}

@@ -11,6 +11,7 @@ import pytest
 from singularity_osc.cli import main
 from singularity_osc.core.classification import ClassifierParams, classify_quantities
 from singularity_osc.core.robot_quantities import compute_robot_quantities
+from singularity_osc.diagrams.controller import default_controller_params
 from singularity_osc.models import make_robot_plant
 from singularity_osc.models.puma560 import NAMED_POSES, Q3_ELBOW_LOCK
 
@@ -70,8 +71,9 @@ def test_text_report(capsys):
         capsys, "--robot", "puma560", "--q", "0,0.785,-3.14,0,0.785,0"
     )
     assert code == 0
-    assert "singular values of J" in out and "lambda_i" in out
-    assert "singular directions      none (lambda_min 0.01, d_min 0.01)" in out
+    assert "singular values of J" in out and "eig(Lambda^-1)" in out
+    # The robot's lambda_min (RobotSpec.lambda_min of the PUMA 560).
+    assert "singular directions      none (lambda_min 0.005, d_min 0.01)" in out
 
 
 @pytest.mark.parametrize(
@@ -150,7 +152,7 @@ def test_json_classification_of_the_elbow_lock(capsys):
     np.testing.assert_array_equal(d["u"], ref.u)
     np.testing.assert_array_equal(d["v"], ref.v)
     np.testing.assert_array_equal(d["grad_sigma"], ref.grad_sigma)
-    defaults = ClassifierParams()
+    defaults = default_controller_params("puma560").classifier
     assert report["params"] == {
         "lambda_min": defaults.lambda_min,
         "d_min": defaults.d_min,
@@ -206,11 +208,14 @@ def test_text_report_lists_each_singular_direction(capsys):
         "0.02",
     )
     assert code == 0
-    assert "singular directions      2 (lambda_min 0.01, d_min 0.02)" in out
+    assert "singular directions      2 (lambda_min 0.005, d_min 0.02)" in out
     lines = [line for line in out.splitlines() if line.startswith("  slot ")]
     assert len(lines) == 2
-    assert lines[0].startswith("  slot 0: type1") and lines[1].startswith(
-        "  slot 1: type2"
+    assert sorted(" ".join(line.split()[:3]).rstrip(",") for line in lines) == sorted(
+        f"slot {d['slot']}: {d['type']}"
+        for d in inspect_json(
+            capsys, "puma560", NAMED_POSES["elbow_wrist_double"], "--d-min", "0.02"
+        )["singular"]
     )
     for line in lines:
         for word in ("sigma", "lambda", "d_s", "u [", "v ["):

@@ -23,6 +23,7 @@ from singularity_osc.core.classification import (
 )
 from singularity_osc.core.kinematics import task_jacobian
 from singularity_osc.core.robot_quantities import compute_robot_quantities
+from singularity_osc.diagrams.controller import default_controller_params
 from singularity_osc.models import add_robot, get_robot_spec
 from singularity_osc.models.ur5 import shoulder_lock_q2
 from singularity_osc.models.urdf import adapt_urdf
@@ -191,10 +192,15 @@ def test_each_singularity_is_classified_as_the_oracle_says(family, kind, seed):
     plant, info, context = robot_plant("ur5")
     plant.SetPositions(context, q)
     rq = compute_robot_quantities(plant, context, info.task_frame)
-    (d,) = classify_quantities(rq, ClassifierParams()).directions
+    params = default_controller_params("ur5").classifier
+    directions = classify_quantities(rq, params).directions
+    # The family's direction is the one at zero singular value (a random
+    # member can have a second weak direction nearby: elbow_lock seeds 0, 3).
+    d = min(directions, key=lambda d: d.sigma)
+    assert d.sigma < 1e-6
     oracle = abs(dh_displacement(q, d.u, d.v, tool))
     assert abs(d.d_s) == pytest.approx(oracle, abs=1e-6)
-    expected = TYPE2 if oracle <= ClassifierParams().d_min else TYPE1
+    expected = TYPE2 if oracle <= params.d_min else TYPE1
     assert d.kind == expected == kind
 
 
@@ -206,7 +212,9 @@ def test_shoulder_displacement_is_the_wrist_offset_term():
     plant, info, context = robot_plant("ur5", tool)
     plant.SetPositions(context, q)
     rq = compute_robot_quantities(plant, context, info.task_frame)
-    (d,) = classify_quantities(rq, ClassifierParams()).directions
+    (d,) = classify_quantities(
+        rq, default_controller_params("ur5").classifier
+    ).directions
     assert abs(d.d_s) == pytest.approx(D4 * d.v[0] ** 2, rel=1e-6)
     assert abs(d.d_s) == pytest.approx(
         abs(dh_displacement(q, d.u, d.v, tool)), abs=1e-6

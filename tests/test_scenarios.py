@@ -11,7 +11,10 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from singularity_osc.core.classification import ClassifierParams
 from singularity_osc.core.trajectories import Hold, Move, Return, Sinusoid
 from singularity_osc.diagrams import scenarios as dut
-from singularity_osc.diagrams.controller import ControllerParams
+from singularity_osc.diagrams.controller import (
+    ControllerParams,
+    default_controller_params,
+)
 from singularity_osc.models.panda import Q_AXES137, Q_READY
 from singularity_osc.models.puma560 import NAMED_POSES as PUMA_POSES
 
@@ -76,10 +79,9 @@ def test_panda_type1():
     )
     assert sum(seg.duration for seg in segments) == s.duration
     assert all(seg.rotation_angle == 0 for seg in segments if isinstance(seg, Move))
-    params = s.controller_params
-    assert params.classifier.lambda_min == 0.05
-    assert params.classifier.degeneracy_gap == 0.05
-    assert params.type1 == ControllerParams().type1
+    # The scenario changes no controller parameter: the Panda's defaults.
+    assert s.controller_params == default_controller_params("panda")
+    assert s.controller_params.classifier.lambda_min == 0.05
 
 
 def test_panda_type2():
@@ -91,8 +93,7 @@ def test_panda_type2():
     assert isinstance(sinusoid, Sinusoid)
     np.testing.assert_array_equal(sinusoid.amplitude, [0, 0.1, 0])
     assert (sinusoid.period, sinusoid.cycles) == (6.0, 2)
-    c = s.controller_params.classifier
-    assert (c.lambda_min, c.degeneracy_gap) == (0.02, 0.05)
+    assert s.controller_params == default_controller_params("panda")
     np.testing.assert_array_equal(dut.nominal_positions(s), Q_AXES137)
 
 
@@ -114,11 +115,8 @@ def test_puma_multi():
         move.rotation_axis, np.array([0.296, -0.955, 0]) / np.hypot(0.296, 0.955)
     )
     assert (move.rotation_angle, move.duration, hold.duration) == (0.4, 2.0, 6.0)
-    params = s.controller_params
-    assert params.classifier.degeneracy_gap == 0.05
-    assert params.classifier.lambda_min == 0.05
-    assert (params.type1.beta_lambda, params.type1.v_max) == (30.0, 1.0)
-    assert params.type1.kv == ControllerParams().type1.kv
+    assert s.controller_params == default_controller_params("puma560")
+    assert s.controller_params.classifier.lambda_min == 0.005
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,7 +152,27 @@ controller_params:
     assert (p.task_gains.kp_translation, p.task_gains.kv_translation) == (64, 16)
     assert p.exit_transition.v_default_translation == 0.1
     assert p.osc.posture_kp == 10.0
-    assert dut.LoadScenario(data=MINIMAL).controller_params == ControllerParams()
+    # Everything else is the robot's default (layered over it).
+    assert (
+        p.classifier.lambda_min
+        == default_controller_params("panda").classifier.lambda_min
+    )
+    assert dut.LoadScenario(data=MINIMAL).controller_params == (
+        default_controller_params("panda")
+    )
+    assert dut.LoadScenario(data=MINIMAL).controller_params != ControllerParams()
+
+
+def test_the_robot_of_the_last_layer_gives_the_defaults():
+    s = dut.LoadScenario(
+        data=MINIMAL, scenario_text="{robot: puma560, q0: qn, paper_joint: 3}"
+    )
+    assert s.controller_params == default_controller_params("puma560")
+    # A Scenario made in code gets its robot's defaults too.
+    assert dut.Scenario(robot="ur5").controller_params == (
+        default_controller_params("ur5")
+    )
+    assert dut.Scenario().controller_params is None
 
 
 def test_q0_as_numbers_and_defaults():

@@ -31,7 +31,8 @@ def test_every_scenario_and_variant_builds(scenarios, name, variant):
     assert h.variant == variant
     assert set(h.loggers) == set(dut.logged_signals(variant))
     assert {"state", "actuation", "singular_directions"} <= set(h.loggers)
-    assert ("exit_state" in h.loggers) == (variant == "paper")
+    assert ("type1_active" in h.loggers) == (variant == "paper")
+    assert "exit_count" in h.loggers and "torque_command" in h.loggers
     assert (h.diagnostics_classifier is None) == (variant == "paper")
     # The trajectory starts at the task pose at q0.
     X_WD = h.trajectory.evaluate(0.0)[0]

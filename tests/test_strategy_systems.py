@@ -1,9 +1,9 @@
 """``Type1Strategy``, ``Type2Strategy`` and ``OscTorque`` as Drake systems.
 
 Every input is fixed with real values (``compute_robot_quantities``,
-``classify``, ``task_split``); the outputs are compared with the plain
-functions of ``core.strategies`` and ``core.osc``. Also: port contracts,
-direct feedthrough, the Type 2 side memory, input validation, saturation.
+``classify_tick``); the outputs are compared with the plain functions of
+``core.strategies`` and ``core.osc``. Also: port contracts, direct
+feedthrough, the Type 2 side memory, the posture ramp, input validation.
 """
 
 import dataclasses
@@ -11,37 +11,41 @@ import functools
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import PortDataType
 from robot_cases import robot_plant
 
 from singularity_osc.core import osc
-from singularity_osc.core.classification import (
-    TYPE1,
-    TYPE2,
-    Classification,
-    ClassifierParams,
-    classify_quantities,
+from singularity_osc.core.classification_blend import (
+    ClassifierMemory,
+    TickClassification,
+    classify_tick,
 )
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.core.strategies import (
     SjsTask,
-    Type1Params,
-    Type2Params,
-    initial_type2_side,
-    type1_task,
+    blended_type1_task,
+    rotation_direction,
+    strategy_gamma,
+    type2_side,
     type2_task,
 )
-from singularity_osc.core.task_split import task_split
+from singularity_osc.diagrams.controller import default_controller_params
 from singularity_osc.models.panda import Q_AXES137, Q_OUTSTRETCHED, Q_READY
 from singularity_osc.models.puma560 import NAMED_POSES as PUMA_POSES
 from singularity_osc.systems.osc_torque import OscTorque
 from singularity_osc.systems.strategies import Type1Strategy, Type2Strategy
 
-STRATEGY_INPUTS = ["robot_quantities", "classification", "task_split", "task_command"]
+STRATEGY_INPUTS = ["robot_quantities", "classification", "task_command"]
+OSC_INPUTS = [
+    "robot_quantities",
+    "task_command",
+    "classification",
+    "type1_tasks",
+    "type2_tasks",
+]
 F_STAR = np.array([0.8, -0.4, 1.1, 0.3, -0.5, 0.2])
-T1 = Type1Params()
-T2 = Type2Params()
-OSC_PARAMS = osc.OscParams()
+DT = 1e-3
 
 
 def offset(base, index, value):
@@ -67,10 +71,10 @@ SINGULAR_POSES = [k for k in POSES if "regular" not in k]
 
 @dataclasses.dataclass
 class Inputs:
+    name: str
     info: object
     rq: object
-    classification: Classification
-    split: object
+    tick: TickClassification
 
 
 @functools.cache
@@ -81,10 +85,13 @@ def inputs(key) -> Inputs:
     v = 0.3 * np.random.default_rng(0).uniform(-1, 1, info.num_joints)
     plant.SetVelocities(context, v)
     rq = compute_robot_quantities(plant, context, info.task_frame)
-    c = classify_quantities(rq, ClassifierParams())
-    # As SingularityClassifier: None outside the neighbourhood.
-    split = task_split(c, rq.U, rq.J, rq.A_inv, rq.Lambda_inv) if c.directions else None
-    return Inputs(info, rq, c, split)
+    p = default_controller_params(name)
+    tick = classify_tick(rq, p.classifier, p.weights, ClassifierMemory.empty(), DT)
+    return Inputs(name, info, rq, tick)
+
+
+def params(name):
+    return default_controller_params(name)
 
 
 def port_names(system):
@@ -97,461 +104,410 @@ def port_names(system):
     )
 
 
-def fixed(dut, x: Inputs, F=F_STAR, classification=None):
-    context = dut.CreateDefaultContext()
-    dut.GetInputPort("robot_quantities").FixValue(context, x.rq)
-    dut.GetInputPort("classification").FixValue(
-        context, x.classification if classification is None else classification
+def type1(x: Inputs):
+    return Type1Strategy(
+        x.info.num_joints, params(x.name).type1, x.info.q_lower, x.info.q_upper
     )
-    dut.GetInputPort("task_split").FixValue(context, x.split)
+
+
+def type2(x: Inputs):
+    return Type2Strategy(x.info.num_joints, params(x.name).type2, DT)
+
+
+def fixed(dut, x: Inputs, F=F_STAR, tick=None):
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    dut.GetInputPort("robot_quantities").FixValue(context, x.rq)
+    dut.GetInputPort("classification").FixValue(context, tick or x.tick)
     dut.GetInputPort("task_command").FixValue(context, F)
-    return context
+    return simulator, context
 
 
-def tick(dut, context):
-    context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
+def advance(simulator):
+    simulator.AdvanceTo(simulator.get_context().get_time() + DT)
 
 
-def expected_type1(x: Inputs, F, params=T1):
-    return [
-        type1_task(
-            d,
-            F_star=F,
-            qd=x.rq.v,
-            A_inv=x.rq.A_inv,
-            N_ns=x.split.N_ns,
-            H=x.rq.H,
-            lambda_min=x.classification.lambda_min,
-            params=params,
-        )
-        for d in x.classification.directions
-        if d.kind == TYPE1
-    ]
-
-
-def expected_type2(x: Inputs, F, sides=None, params=T2):
+def expected_type1(x: Inputs, F):
+    p = params(x.name)
     out = []
-    for d in x.classification.directions:
-        if d.kind != TYPE2:
-            continue
-        side = initial_type2_side(d, F) if sides is None else sides[d.slot]
-        out.append(
-            type2_task(
-                d,
-                F_star=F,
-                qd=x.rq.v,
-                A_inv=x.rq.A_inv,
-                N_ns=x.split.N_ns,
-                side=side,
-                params=params,
-            )
-        )
-    return out
+    for corner in x.tick.corners:
+        tasks = []
+        for i, d in enumerate(corner.directions):
+            if corner.share > 0 and corner.type1_shares[i] > 0:
+                tasks.append(
+                    blended_type1_task(
+                        d,
+                        params=p.type1,
+                        F_star=F,
+                        qd=x.rq.v,
+                        A_inv=x.rq.A_inv,
+                        N_ns=corner.split.N_ns,
+                        H=x.rq.H,
+                        lambda_min=corner.classification.lambda_min,
+                        q=x.rq.q,
+                        q_lower=x.info.q_lower,
+                        q_upper=x.info.q_upper,
+                    )
+                )
+            else:
+                tasks.append(None)
+        out.append(tuple(tasks))
+    return tuple(out)
+
+
+def expected_type2(x: Inputs, F, previous=None):
+    p = params(x.name)
+    previous = np.zeros(x.info.num_joints) if previous is None else previous
+    out = []
+    for corner in x.tick.corners:
+        tasks = []
+        for i, d in enumerate(corner.directions):
+            if corner.share > 0 and corner.type1_shares[i] < 1:
+                rotation = rotation_direction(d, x.rq.A_inv, corner.split.N_ns)
+                tasks.append(
+                    type2_task(
+                        d,
+                        F_star=F,
+                        qd=x.rq.v,
+                        rotation=rotation,
+                        side=type2_side(d, F, rotation, previous),
+                        params=p.type2,
+                    )
+                )
+            else:
+                tasks.append(None)
+        out.append(tuple(tasks))
+    return tuple(out)
 
 
 def assert_same_tasks(got, expected):
     assert isinstance(got, tuple)
     assert len(got) == len(expected)
-    for a, b in zip(got, expected, strict=True):
-        assert isinstance(a, SjsTask)
-        assert (a.slot, a.kind, a.toward) == (b.slot, b.kind, b.toward)
-        # The system calls the same function on the same inputs: bit-equal.
-        np.testing.assert_array_equal(a.v, b.v)
-        np.testing.assert_array_equal(a.qd_desired, b.qd_desired)
-        assert (a.gamma, a.eta, a.c) == (b.gamma, b.eta, b.c)
-
-
-def per_slot(tasks, field):
-    out = np.zeros(6)
-    for t in tasks:
-        out[t.slot] = field(t)
-    return out
+    for corner_got, corner_expected in zip(got, expected, strict=True):
+        assert len(corner_got) == len(corner_expected)
+        for a, b in zip(corner_got, corner_expected, strict=True):
+            assert (a is None) == (b is None)
+            if a is None:
+                continue
+            assert isinstance(a, SjsTask)
+            assert (a.slot, a.kind, a.toward, a.side) == (
+                b.slot,
+                b.kind,
+                b.toward,
+                b.side,
+            )
+            # The system calls the same function on the same inputs: bit-equal.
+            np.testing.assert_array_equal(a.qd_desired, b.qd_desired)
+            assert (a.gamma, a.eta, a.c) == (b.gamma, b.eta, b.c)
 
 
 # ------------------------------------------------------------ strategies
 
 
-@pytest.mark.parametrize("n", [6, 7])
-def test_strategy_ports_and_feedthrough(n):
-    for cls, label in ((Type1Strategy, "type1"), (Type2Strategy, "type2")):
-        dut = cls(n)
-        inputs_, outputs = port_names(dut)
-        assert inputs_ == STRATEGY_INPUTS
-        expected = [f"{label}_tasks", f"{label}_active", f"{label}_eta"]
-        if cls is Type2Strategy:
-            expected.append("type2_side")
-        assert outputs == expected
-        assert dut.get_input_port_task_command().size() == 6
-        for name in ("robot_quantities", "classification", "task_split"):
-            port = dut.GetInputPort(name)
-            assert port.get_data_type() == PortDataType.kAbstractValued
-        assert (
-            dut.get_output_port_tasks().get_data_type() == PortDataType.kAbstractValued
+@pytest.mark.parametrize("key", ["puma_double", "panda_axes137"])
+def test_strategy_ports_and_feedthrough(key):
+    x = inputs(key)
+    for dut, label in ((type1(x), "type1"), (type2(x), "type2")):
+        names = port_names(dut)
+        assert names == (
+            STRATEGY_INPUTS,
+            [f"{label}_tasks", f"{label}_active", f"{label}_eta"],
         )
-        assert dut.get_output_port_active().size() == 6
-        assert dut.get_output_port_eta().size() == 6
+        assert dut.get_output_port_tasks().get_data_type() == (
+            PortDataType.kAbstractValued
+        )
+        for port in (dut.get_output_port_active(), dut.get_output_port_eta()):
+            assert port.size() == 6
         for i in range(dut.num_input_ports()):
             for o in range(dut.num_output_ports()):
-                state_only = dut.get_output_port(o).get_name() == "type2_side"
-                assert dut.HasDirectFeedthrough(i, o) is not state_only, (i, o)
-    side = Type2Strategy(n).get_output_port_side()
-    assert side.get_name() == "type2_side" and side.size() == 6
+                assert dut.HasDirectFeedthrough(i, o)
 
 
 @pytest.mark.parametrize("key", SINGULAR_POSES)
-def test_type1_strategy_outputs_match_type1_task(key):
+def test_type1_strategy_outputs_match_blended_type1_task(key):
     x = inputs(key)
-    n = x.info.num_joints
-    params = Type1Params(v_max=0.7, crossing_side=-1)
-    dut = Type1Strategy(n, params)
-    for F in (F_STAR, -F_STAR):
-        context = fixed(dut, x, F)
-        expected = expected_type1(x, F, params)
-        tasks = dut.get_output_port_tasks().Eval(context)
-        assert_same_tasks(tasks, expected)
-        np.testing.assert_array_equal(
-            dut.get_output_port_active().Eval(context), per_slot(expected, lambda t: 1)
-        )
-        np.testing.assert_array_equal(
-            dut.get_output_port_eta().Eval(context), per_slot(expected, lambda t: t.eta)
-        )
-    has_type1 = any(d.kind == TYPE1 for d in x.classification.directions)
-    assert bool(expected) is has_type1
+    dut = type1(x)
+    _, context = fixed(dut, x)
+    tasks = dut.get_output_port_tasks().Eval(context)
+    assert_same_tasks(tasks, expected_type1(x, F_STAR))
+    corner = x.tick.corners[x.tick.primary]
+    active = np.zeros(6)
+    for i, d in enumerate(corner.directions):
+        active[d.slot] = corner.weights[i] * corner.type1_shares[i]
+    np.testing.assert_array_equal(dut.get_output_port_active().Eval(context), active)
 
 
 @pytest.mark.parametrize("key", SINGULAR_POSES)
 def test_type2_strategy_outputs_match_type2_task(key):
     x = inputs(key)
-    params = Type2Params(v_max=0.4, beta=2.0)
-    dut = Type2Strategy(x.info.num_joints, params)
-    for F in (F_STAR, -F_STAR):
-        # Fresh context: no side stored yet, the one the update would pick.
-        context = fixed(dut, x, F)
-        expected = expected_type2(x, F, params=params)
-        assert_same_tasks(dut.get_output_port_tasks().Eval(context), expected)
-        np.testing.assert_array_equal(
-            dut.get_output_port_active().Eval(context), per_slot(expected, lambda t: 1)
-        )
-        np.testing.assert_array_equal(
-            dut.get_output_port_eta().Eval(context), per_slot(expected, lambda t: t.eta)
-        )
-        # The state is still empty until the update runs.
-        np.testing.assert_array_equal(
-            dut.get_output_port_side().Eval(context), np.zeros(6)
-        )
-    has_type2 = any(d.kind == TYPE2 for d in x.classification.directions)
-    assert bool(expected) is has_type2
+    dut = type2(x)
+    _, context = fixed(dut, x)
+    tasks = dut.get_output_port_tasks().Eval(context)
+    assert_same_tasks(tasks, expected_type2(x, F_STAR))
+    corner = x.tick.corners[x.tick.primary]
+    active = np.zeros(6)
+    for i, d in enumerate(corner.directions):
+        active[d.slot] = corner.weights[i] * (1 - corner.type1_shares[i])
+    np.testing.assert_array_equal(dut.get_output_port_active().Eval(context), active)
 
 
 def test_both_strategies_at_the_double_zero():
     x = inputs("puma_double")
-    kinds = sorted(d.kind for d in x.classification.directions)
-    assert kinds == [TYPE1, TYPE2]
-    assert all(d.sigma < 1e-12 for d in x.classification.directions)
-    one, two = Type1Strategy(6), Type2Strategy(6)
-    t1 = one.get_output_port_tasks().Eval(fixed(one, x))
-    t2 = two.get_output_port_tasks().Eval(fixed(two, x))
-    assert len(t1) == len(t2) == 1 and t1[0].slot != t2[0].slot
-    for t in (*t1, *t2):
-        assert np.all(np.isfinite(t.qd_desired)) and np.isfinite(t.gamma)
+    kinds = {d.kind for d in x.tick.classification.directions}
+    assert kinds == {1, 2}
+    for dut in (type1(x), type2(x)):
+        _, context = fixed(dut, x)
+        assert dut.get_output_port_active().Eval(context).sum() > 0
 
 
 @pytest.mark.parametrize("key", ["puma_regular", "panda_regular"])
 def test_strategies_without_singular_direction_output_nothing(key):
     x = inputs(key)
-    assert not x.classification.directions and x.split is None
-    for cls in (Type1Strategy, Type2Strategy):
-        dut = cls(x.info.num_joints)
-        context = fixed(dut, x)
+    assert not x.tick.in_neighbourhood
+    for dut in (type1(x), type2(x)):
+        _, context = fixed(dut, x)
         assert dut.get_output_port_tasks().Eval(context) == ()
-        np.testing.assert_array_equal(
-            dut.get_output_port_active().Eval(context), np.zeros(6)
-        )
-        np.testing.assert_array_equal(dut.get_output_port_eta().Eval(context), 0.0)
-
-
-def test_a_strategy_ignores_directions_of_the_other_type():
-    # At the wrist lock there is only a Type 2 direction.
-    x = inputs("puma_wrist_lock")
-    assert [d.kind for d in x.classification.directions] == [TYPE2]
-    dut = Type1Strategy(6)
-    assert dut.get_output_port_tasks().Eval(fixed(dut, x)) == ()
-    x = inputs("puma_elbow+0.05")
-    assert [d.kind for d in x.classification.directions] == [TYPE1]
-    dut = Type2Strategy(6)
-    assert dut.get_output_port_tasks().Eval(fixed(dut, x)) == ()
+        np.testing.assert_array_equal(dut.get_output_port_active().Eval(context), 0)
+        np.testing.assert_array_equal(dut.get_output_port_eta().Eval(context), 0)
 
 
 @pytest.mark.parametrize("key", ["puma_wrist_lock", "panda_axes137", "puma_double"])
-def test_type2_side_is_remembered_while_the_direction_stays(key):
+def test_type2_side_continues_last_ticks_rotation(key):
     x = inputs(key)
-    (d,) = [d for d in x.classification.directions if d.kind == TYPE2]
-    F = F_STAR if d.u @ F_STAR > 0 else -F_STAR
-    F = F + 0.5 * d.u  # F*_s clearly positive
-    assert d.u @ F > 0.1
-    dut = Type2Strategy(x.info.num_joints)
-    context = fixed(dut, x, F)
-    tick(dut, context)
-    side = np.zeros(6)
-    side[d.slot] = 1.0
-    np.testing.assert_array_equal(dut.get_output_port_side().Eval(context), side)
-    before = dut.get_output_port_tasks().Eval(context)[0].qd_desired.copy()
-    assert np.linalg.norm(before) > 1e-3
-    # F* reverses: the stored side is kept, and so is the rotation.
-    dut.get_input_port_task_command().FixValue(context, -F)
-    after = dut.get_output_port_tasks().Eval(context)[0]
-    np.testing.assert_allclose(after.qd_desired, before, atol=1e-15)
-    tick(dut, context)
-    np.testing.assert_array_equal(dut.get_output_port_side().Eval(context), side)
+    dut = type2(x)
+    simulator, context = fixed(dut, x)
+    first = dut.get_output_port_tasks().Eval(context)
+    advance(simulator)
+    # The memory: the share-weighted sum of side x rotation of the tick.
+    memory = np.zeros(x.info.num_joints)
+    for corner, tasks in zip(x.tick.corners, first, strict=True):
+        for i, t in enumerate(tasks):
+            if t is not None:
+                memory += (
+                    corner.share * (1 - corner.type1_shares[i]) * t.side * t.rotation
+                )
     np.testing.assert_allclose(
-        dut.get_output_port_tasks().Eval(context)[0].qd_desired, before, atol=1e-15
+        context.get_discrete_state(0).value(), memory, atol=1e-15
     )
-    # Without the memory (fresh context), -F would rotate the other way.
-    fresh = dut.get_output_port_tasks().Eval(fixed(dut, x, -F))[0]
-    np.testing.assert_allclose(fresh.qd_desired, -before, atol=1e-15)
-    # The direction disappears: the side is cleared at the next update.
-    empty = dataclasses.replace(x.classification, directions=())
-    dut.GetInputPort("classification").FixValue(context, empty)
-    dut.get_input_port_task_split().FixValue(context, None)
-    tick(dut, context)
-    np.testing.assert_array_equal(dut.get_output_port_side().Eval(context), 0.0)
-    assert dut.get_output_port_tasks().Eval(context) == ()
-    # Back again with -F: a new side is chosen, from -F.
-    dut.GetInputPort("classification").FixValue(context, x.classification)
-    dut.get_input_port_task_split().FixValue(context, x.split)
-    tick(dut, context)
-    np.testing.assert_array_equal(dut.get_output_port_side().Eval(context), -side)
+    # With the command reversed, the side is still last tick's.
+    dut.GetInputPort("task_command").FixValue(context, -F_STAR)
+    second = dut.get_output_port_tasks().Eval(context)
+    sides_first = [t.side for c in first for t in c if t is not None]
+    sides_second = [t.side for c in second for t in c if t is not None]
+    assert sides_first and sides_second == sides_first
+    assert_same_tasks(second, expected_type2(x, -F_STAR, previous=memory))
+    # A fresh system picks the side of the reversed command.
+    fresh = type2(x)
+    _, fresh_context = fixed(fresh, x, F=-F_STAR)
+    flipped = [
+        t.side
+        for c in fresh.get_output_port_tasks().Eval(fresh_context)
+        for t in c
+        if t is not None
+    ]
+    assert flipped == [-s for s in sides_first]
 
 
-@pytest.mark.parametrize("cls, key", [(Type1Strategy, "puma_elbow+0.05"),
-                                      (Type2Strategy, "puma_wrist_lock")])  # fmt: skip
-def test_strategies_refuse_nan_in_the_task_command(cls, key):
-    x = inputs(key)
+@pytest.mark.parametrize("cls", [Type1Strategy, Type2Strategy])
+def test_strategies_refuse_nan_in_the_task_command(cls):
+    x = inputs("puma_double")
+    dut = type1(x) if cls is Type1Strategy else type2(x)
     F = F_STAR.copy()
     F[2] = np.nan
-    dut = cls(6)
-    context = fixed(dut, x, F)
-    with pytest.raises(ValueError, match=r"'task_command'.*\[2\]"):
+    _, context = fixed(dut, x, F=F)
+    with pytest.raises(ValueError, match=r"input port 'task_command'.*\[2\]"):
         dut.get_output_port_tasks().Eval(context)
-    with pytest.raises(ValueError, match="'task_command'"):
-        dut.get_output_port_eta().Eval(context)
 
 
 @pytest.mark.parametrize("port", ["classification", "robot_quantities"])
 @pytest.mark.parametrize("cls", [Type1Strategy, Type2Strategy])
 def test_strategies_refuse_a_wrong_object_on_an_abstract_port(cls, port):
-    x = inputs("puma_double")  # both types present
-    dut = cls(6)
-    context = fixed(dut, x)
-    dut.GetInputPort(port).FixValue(context, "not a value")
-    with pytest.raises(ValueError, match=f"input port '{port}'"):
-        dut.get_output_port_tasks().Eval(context)
+    x = inputs("puma_double")
+    dut = type1(x) if cls is Type1Strategy else type2(x)
+    _, context = fixed(dut, x)
+    dut.GetInputPort(port).FixValue(context, 3.0)
+    with pytest.raises(ValueError, match=f"input port '{port}' must carry"):
+        dut.get_output_port_active().Eval(context)
 
 
 @pytest.mark.parametrize("cls", [Type1Strategy, Type2Strategy])
 def test_strategies_refuse_robot_quantities_of_another_robot(cls):
     x = inputs("puma_double")
-    dut = cls(6)
-    context = fixed(dut, x)
-    dut.GetInputPort("robot_quantities").FixValue(context, inputs("panda_axes137").rq)
-    with pytest.raises(
-        ValueError, match=r"'robot_quantities' has 7 joints, expected 6"
-    ):
+    panda = inputs("panda_axes137")
+    dut = type1(x) if cls is Type1Strategy else type2(x)
+    _, context = fixed(dut, x)
+    dut.GetInputPort("robot_quantities").FixValue(context, panda.rq)
+    with pytest.raises(ValueError, match="has 7 joints, expected 6"):
         dut.get_output_port_tasks().Eval(context)
 
 
-@pytest.mark.parametrize("cls", [Type1Strategy, Type2Strategy])
-def test_strategies_refuse_a_wrong_object_on_task_split(cls):
-    x = inputs("puma_double")
-    dut = cls(6)
-    context = fixed(dut, x)
-    dut.get_input_port_task_split().FixValue(context, "not a split")
-    with pytest.raises(ValueError, match="input port 'task_split'"):
-        dut.get_output_port_tasks().Eval(context)
-
-
-@pytest.mark.parametrize("cls", [Type1Strategy, Type2Strategy])
-def test_strategies_refuse_a_missing_split_inside_the_neighbourhood(cls):
-    x = inputs("puma_double")
-    dut = cls(6)
-    context = fixed(dut, x)
-    dut.get_input_port_task_split().FixValue(context, None)
-    with pytest.raises(ValueError, match="'task_split' must carry a TaskSplit"):
-        dut.get_output_port_tasks().Eval(context)
-
-
-def test_type2_strategy_refuses_a_bad_control_period():
-    for bad in (0.0, -1e-3, np.nan):
-        with pytest.raises(ValueError, match="control_period"):
-            Type2Strategy(6, control_period=bad)
+def test_strategies_refuse_bad_arguments():
+    with pytest.raises(ValueError, match="crossing_side = 0 needs the joint"):
+        Type1Strategy(6)
+    with pytest.raises(ValueError, match="q_lower"):
+        Type1Strategy(6, q_lower=np.zeros(5), q_upper=np.ones(6))
+    with pytest.raises(ValueError, match="below q_upper"):
+        Type1Strategy(6, q_lower=np.ones(6), q_upper=np.zeros(6))
+    with pytest.raises(ValueError, match="control_period"):
+        Type2Strategy(6, control_period=0.0)
 
 
 # ------------------------------------------------------------ OscTorque
 
-OSC_OUTPUTS = ["actuation", "torque_saturated", "unsaturated_actuation"]
+
+def osc_torque(x: Inputs, variant):
+    return OscTorque(
+        x.info.num_joints,
+        x.info.nominal_q,
+        variant=variant,
+        params=params(x.name).osc,
+        control_period=DT,
+    )
 
 
-@pytest.mark.parametrize("name", ["puma560", "panda"])
-@pytest.mark.parametrize("variant", osc.VARIANTS)
-def test_osc_torque_ports_and_feedthrough(name, variant):
-    info = robot_plant(name)[1]
-    dut = OscTorque(info, variant=variant)
-    assert dut.variant == variant
-    inputs_, outputs = port_names(dut)
-    # The same ports for every variant (a diagram can swap one for another);
-    # the baselines do not read the last three.
-    paper_only = ["task_split", "type1_tasks", "type2_tasks"]
-    assert inputs_ == ["robot_quantities", "task_command", *paper_only]
-    assert outputs == OSC_OUTPUTS
-    n = info.num_joints
-    assert dut.get_input_port_task_command().size() == 6
-    assert dut.get_output_port_actuation().size() == n
-    assert dut.get_output_port_unsaturated_actuation().size() == n
-    assert dut.get_output_port_torque_saturated().size() == 1
-    for i in range(dut.num_input_ports()):
-        read = variant == "paper" or inputs_[i] not in paper_only
-        for o in range(dut.num_output_ports()):
-            assert dut.HasDirectFeedthrough(i, o) == read, (i, o)
-
-
-def test_osc_torque_refuses_a_bad_variant():
-    with pytest.raises(ValueError, match="'bogus'"):
-        OscTorque(robot_plant("puma560")[1], variant="bogus")
-
-
-def test_osc_torque_refuses_a_bad_nominal_posture():
-    info = robot_plant("panda")[1]
-    with pytest.raises(ValueError, match="q_nominal"):
-        OscTorque(info, q_nominal=np.zeros(6))
-    with pytest.raises(ValueError, match="q_nominal"):
-        OscTorque(info, q_nominal=np.full(7, np.nan))
-
-
-def fixed_osc(dut, x: Inputs, F=F_STAR, type1=(), type2=()):
-    context = dut.CreateDefaultContext()
+def osc_fixed(dut, x: Inputs, F=F_STAR):
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
     dut.get_input_port_robot_quantities().FixValue(context, x.rq)
     dut.get_input_port_task_command().FixValue(context, F)
     if dut.variant == "paper":
-        dut.get_input_port_task_split().FixValue(context, x.split)
-        dut.get_input_port_type1_tasks().FixValue(context, tuple(type1))
-        dut.get_input_port_type2_tasks().FixValue(context, tuple(type2))
-    return context
-
-
-def expected_torque(x: Inputs, variant, F, tasks, params=OSC_PARAMS):
-    rq = x.rq
-    if variant == "paper" and x.split is not None:
-        Gamma, N = osc.paper_task_torque(rq, x.split, F, tasks)
-    elif variant == "damped":
-        Gamma, N = osc.full_task_torque(
-            rq, F, osc.damped_inertia(rq, params.damped_lambda_min)
+        dut.get_input_port_classification().FixValue(context, x.tick)
+        dut.get_input_port_type1_tasks().FixValue(
+            context, expected_type1(x, F) if x.tick.in_neighbourhood else ()
         )
+        dut.get_input_port_type2_tasks().FixValue(
+            context, expected_type2(x, F) if x.tick.in_neighbourhood else ()
+        )
+    return simulator, context
+
+
+def with_posture(x: Inputs, qdd, N, v_max):
+    if x.info.num_joints <= 6:
+        return qdd
+    p = params(x.name).osc
+    return qdd + N @ osc.posture_acceleration(
+        x.rq.q, x.rq.v, x.info.nominal_q, p.posture_kp, p.posture_kv, v_max
+    )
+
+
+def expected_torque(x: Inputs, variant, F, v_max=0.0):
+    rq = x.rq
+    a = F - rq.Jdot_v
+    if variant == "paper" and x.tick.classification.directions:
+        type1_tasks, type2_tasks = expected_type1(x, F), expected_type2(x, F)
+        qdd = np.zeros(x.info.num_joints)
+        for k, corner in enumerate(x.tick.corners):
+            if corner.share <= 0:
+                continue
+            gamma = [
+                strategy_gamma(s, t1, t2)
+                for s, t1, t2 in zip(
+                    corner.type1_shares, type1_tasks[k], type2_tasks[k], strict=True
+                )
+            ]
+            qdd_c, N, _ = osc.blended_paper_acceleration(
+                rq, corner.split, a, gamma, corner.weights, corner.order
+            )
+            qdd = qdd + corner.share * with_posture(x, qdd_c, N, v_max)
     else:
-        Gamma, N = osc.full_task_torque(rq, F, osc.plain_inertia(rq))
-    Gamma = Gamma + rq.b + rq.g
-    if rq.num_joints > 6:
-        Gamma = Gamma + osc.posture_torque(rq, N, x.info.nominal_q, params)
-    return Gamma
+        if variant == "damped":
+            Lambda = osc.damped_inertia(rq, params(x.name).osc.damped_lambda_min)
+        else:
+            Lambda = osc.plain_inertia(rq)
+        qdd, N = osc.baseline_acceleration(rq, a, Lambda)
+        qdd = with_posture(x, qdd, N, v_max)
+    return rq.A @ qdd + rq.b + rq.g
+
+
+@pytest.mark.parametrize("key", ["puma_double", "panda_axes137"])
+@pytest.mark.parametrize("variant", osc.VARIANTS)
+def test_osc_torque_ports_and_feedthrough(key, variant):
+    x = inputs(key)
+    dut = osc_torque(x, variant)
+    assert port_names(dut) == (OSC_INPUTS, ["torque_command"])
+    assert dut.get_output_port_torque_command().size() == x.info.num_joints
+    read = OSC_INPUTS if variant == "paper" else OSC_INPUTS[:2]
+    for i, name in enumerate(OSC_INPUTS):
+        assert dut.HasDirectFeedthrough(i, 0) == (name in read)
 
 
 @pytest.mark.parametrize("variant", osc.VARIANTS)
 @pytest.mark.parametrize("key", list(POSES))
-def test_osc_torque_outputs_match_the_plain_laws(key, variant):
+def test_osc_torque_outputs_match_the_laws(key, variant):
     x = inputs(key)
-    F = 0.2 * F_STAR  # small enough not to saturate near the singularities
-    type1 = expected_type1(x, F) if x.split is not None else []
-    type2 = expected_type2(x, F) if x.split is not None else []
-    dut = OscTorque(x.info, variant=variant)
-    context = fixed_osc(dut, x, F, type1, type2)
-    expected = expected_torque(x, variant, F, [*type1, *type2])
-    unsaturated = dut.get_output_port_unsaturated_actuation().Eval(context)
-    # Same functions, same order of operations: bit-equal.
-    np.testing.assert_array_equal(unsaturated, expected)
-    limit = x.info.torque_limit
-    clipped = np.clip(expected, -limit, limit)
-    np.testing.assert_array_equal(
-        dut.get_output_port_actuation().Eval(context), clipped
-    )
-    saturated = dut.get_output_port_torque_saturated().Eval(context)[0]
-    assert saturated == float(np.any(np.abs(expected) > limit))
-
-
-def test_osc_torque_paper_variant_uses_the_strategies_tasks():
-    # The same inputs with and without the sjs tasks differ by eq. (14)'s
-    # J_sjs^T Lambda_sjs gamma: the system does use the task ports.
-    x = inputs("puma_double")
-    type1, type2 = expected_type1(x, F_STAR), expected_type2(x, F_STAR)
-    dut = OscTorque(x.info)
-    with_tasks = dut.get_output_port_unsaturated_actuation().Eval(
-        fixed_osc(dut, x, F_STAR, type1, type2)
-    )
-    without = dut.get_output_port_unsaturated_actuation().Eval(fixed_osc(dut, x))
-    J_sjs = np.stack([t.v for t in (*type1, *type2)]) @ x.split.N_ns
-    gamma = np.array([t.gamma for t in (*type1, *type2)])
-    Lambda_sjs = np.linalg.inv(J_sjs @ x.rq.A_inv @ J_sjs.T)
-    # 1e-9 relative: Lambda_sjs inverted twice, cond ~ 10.
-    difference = J_sjs.T @ Lambda_sjs @ gamma
-    assert np.linalg.norm(difference) > 1.0
+    dut = osc_torque(x, variant)
+    simulator, context = osc_fixed(dut, x)
     np.testing.assert_allclose(
-        with_tasks - without, difference, atol=1e-9 * np.linalg.norm(difference)
+        dut.get_output_port_torque_command().Eval(context),
+        expected_torque(x, variant, F_STAR),
+        rtol=1e-12,
+        atol=1e-9,
+    )
+    # The posture speed limit ramps from 0 by posture_ramp per second.
+    for _ in range(3):
+        advance(simulator)
+    v_max = 3 * DT * params(x.name).osc.posture_ramp
+    np.testing.assert_allclose(
+        dut.get_output_port_torque_command().Eval(context),
+        expected_torque(x, variant, F_STAR, v_max),
+        rtol=1e-12,
+        atol=1e-9,
     )
 
 
-@pytest.mark.parametrize("name", ["puma560", "panda"])
-@pytest.mark.parametrize("variant", osc.VARIANTS)
-def test_osc_torque_saturates_at_the_torque_limits(name, variant):
-    key = "puma_elbow+0.05" if name == "puma560" else "panda_outstretched-0.05"
-    x = inputs(key)
-    limit = x.info.torque_limit
-    dut = OscTorque(x.info, variant=variant)
-    seen = set()
-    for scale in (1e-3, 0.1, 1.0, 10.0, 1e3):
-        F = scale * F_STAR
-        tasks = (expected_type1(x, F), expected_type2(x, F))
-        context = fixed_osc(dut, x, F, *tasks)
-        actuation = dut.get_output_port_actuation().Eval(context)
-        unsaturated = dut.get_output_port_unsaturated_actuation().Eval(context)
-        flag = dut.get_output_port_torque_saturated().Eval(context)[0]
-        assert np.all(np.abs(actuation) <= limit)
-        over = np.abs(unsaturated) > limit
-        assert flag == (1.0 if over.any() else 0.0)
-        np.testing.assert_array_equal(actuation[~over], unsaturated[~over])
-        np.testing.assert_array_equal(
-            actuation[over], np.sign(unsaturated[over]) * limit[over]
+def test_osc_torque_paper_variant_uses_the_strategies_values():
+    x = inputs("puma_elbow+0.05")
+    dut = osc_torque(x, "paper")
+    _, context = osc_fixed(dut, x)
+    base = dut.get_output_port_torque_command().Eval(context).copy()
+    changed = tuple(
+        tuple(
+            None if t is None else dataclasses.replace(t, gamma=t.gamma + 1.0)
+            for t in tasks
         )
-        seen.add(flag)
-    assert seen == {0.0, 1.0}  # both regimes were exercised
+        for tasks in expected_type1(x, F_STAR)
+    )
+    dut.get_input_port_type1_tasks().FixValue(context, changed)
+    assert x.tick.classification.directions
+    assert not np.allclose(dut.get_output_port_torque_command().Eval(context), base)
+
+
+def test_osc_torque_refuses_a_bad_variant_or_posture():
+    with pytest.raises(ValueError, match="variant must be one of"):
+        OscTorque(6, np.zeros(6), variant="pd")
+    with pytest.raises(ValueError, match="q_nominal must be 7 finite numbers"):
+        OscTorque(7, np.zeros(6))
+    with pytest.raises(ValueError, match="q_nominal"):
+        OscTorque(6, [0, 0, np.nan, 0, 0, 0])
+    with pytest.raises(ValueError, match="control_period"):
+        OscTorque(6, np.zeros(6), control_period=-1.0)
 
 
 @pytest.mark.parametrize("variant", osc.VARIANTS)
 def test_osc_torque_refuses_nan_in_the_task_command(variant):
-    x = inputs("puma_elbow+0.05")
+    x = inputs("puma_double")
+    dut = osc_torque(x, variant)
     F = F_STAR.copy()
     F[4] = np.inf
-    dut = OscTorque(x.info, variant=variant)
-    context = fixed_osc(dut, x, F)
-    with pytest.raises(ValueError, match=r"'task_command'.*\[4\]"):
-        dut.get_output_port_actuation().Eval(context)
+    _, context = osc_fixed(dut, x, F=F)
+    with pytest.raises(ValueError, match=r"input port 'task_command'.*\[4\]"):
+        dut.get_output_port_torque_command().Eval(context)
 
 
-@pytest.mark.parametrize("variant", osc.VARIANTS)
-def test_osc_torque_refuses_a_wrong_object_on_robot_quantities(variant):
-    x = inputs("puma_elbow+0.05")
-    dut = OscTorque(x.info, variant=variant)
-    context = fixed_osc(dut, x)
-    dut.get_input_port_robot_quantities().FixValue(context, "not quantities")
-    with pytest.raises(ValueError, match="input port 'robot_quantities'"):
-        dut.get_output_port_actuation().Eval(context)
-    dut.get_input_port_robot_quantities().FixValue(context, inputs("panda_regular").rq)
-    with pytest.raises(ValueError, match="input port 'robot_quantities'"):
-        dut.get_output_port_actuation().Eval(context)
-
-
-@pytest.mark.parametrize("port", ["task_split", "type1_tasks", "type2_tasks"])
+@pytest.mark.parametrize("port", ["classification", "type1_tasks", "type2_tasks"])
 def test_osc_torque_refuses_a_wrong_object_on_the_paper_ports(port):
     x = inputs("puma_double")
-    dut = OscTorque(x.info)
-    context = fixed_osc(dut, x)
-    dut.GetInputPort(port).FixValue(context, "oops")
-    with pytest.raises(ValueError, match=f"input port '{port}'"):
-        dut.get_output_port_actuation().Eval(context)
+    dut = osc_torque(x, "paper")
+    _, context = osc_fixed(dut, x)
+    dut.GetInputPort(port).FixValue(context, 2.0)
+    with pytest.raises(ValueError, match=f"input port '{port}' must carry"):
+        dut.get_output_port_torque_command().Eval(context)
+
+
+def test_osc_torque_refuses_tasks_of_another_classification():
+    x = inputs("puma_double")
+    dut = osc_torque(x, "paper")
+    _, context = osc_fixed(dut, x)
+    dut.get_input_port_type1_tasks().FixValue(context, ((None,),))
+    with pytest.raises(ValueError, match="'type1_tasks' has 1 corners"):
+        dut.get_output_port_torque_command().Eval(context)

@@ -22,20 +22,35 @@ def test_limit_rate_clamps_and_reports():
 def test_system_passes_the_first_tick_then_limits():
     dut = TorqueRateLimiter([1000.0, 10.0])
     np.testing.assert_allclose(dut.max_step, [1.0, 0.01])
-    context = dut.CreateDefaultContext()
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
     dut.get_input_port_torque_command().FixValue(context, [3.0, 0.5])
     dut.get_input_port_applied_actuation().FixValue(context, [0.0, 0.0])
     np.testing.assert_array_equal(
         dut.get_output_port_actuation().Eval(context), [3.0, 0.5]
     )
     np.testing.assert_array_equal(dut.get_output_port_rate_limited().Eval(context), 0)
-    context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
+    simulator.AdvanceTo(1e-3)  # the update at t = 0: the first tick is past
     np.testing.assert_allclose(
         dut.get_output_port_actuation().Eval(context), [1.0, 0.01]
     )
     np.testing.assert_array_equal(
         dut.get_output_port_rate_limited().Eval(context), [1.0, 1.0]
     )
+
+
+def test_without_applied_actuation_it_limits_against_its_own_last_output():
+    dut = TorqueRateLimiter([1000.0])
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    dut.get_input_port_torque_command().FixValue(context, [0.0])
+    out = []
+    for k in range(1, 5):
+        simulator.AdvanceTo(k * 1e-3)
+        dut.get_input_port_torque_command().FixValue(context, [2.5])
+        out.append(dut.get_output_port_actuation().Eval(context)[0])
+    # 0 at t = 0, then at most 1 N m per tick from the last output.
+    np.testing.assert_allclose(out, [1.0, 2.0, 2.5, 2.5])
 
 
 @pytest.mark.parametrize("bad", [[0.0, 1.0], [-1.0], [np.nan], [[1.0]]])

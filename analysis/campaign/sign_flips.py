@@ -10,6 +10,7 @@ import numpy as np
 
 from singularity_osc.analysis.campaign.sampling import RobotModelCache
 from singularity_osc.core.classification import ClassifierParams, classify
+from singularity_osc.core.classification_blend import CORNERS, corner_params
 from singularity_osc.core.inertia import lambda_per_direction
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 
@@ -66,38 +67,48 @@ def sign_flip_check(
 ) -> tuple[int, int]:
     """(checks, verdict changes): at each tick, ``classify`` (no previous
     tick) on the RobotQuantities of the logged state, against
-    ``FLIPS_PER_STATE`` classifications of flipped SVDs (``flipped_svd``);
-    a change is a check whose multiset of types differs (or that raised
-    where the unflipped one did not). ``lambda_dir`` is recomputed from the
-    flipped SVD; J, H and ``Lambda_inv`` are the same."""
+    ``FLIPS_PER_STATE`` classifications of flipped SVDs (``flipped_svd``),
+    with each corner's parameters (``core.classification_blend.CORNERS``:
+    the controller classifies with all four); a change is a check whose
+    multiset of types differs (or that raised where the unflipped one did
+    not). ``lambda_dir`` is recomputed from the flipped SVD; J, H and
+    ``Lambda_inv`` are the same."""
     checks = changes = 0
     n = model.info.num_joints
+    corner_sets = [corner_params(params, key) for key in CORNERS]
     for k in ticks:
         model.plant.SetPositionsAndVelocities(
             model.context, np.concatenate([q[k], v[k]])
         )
         rq = compute_robot_quantities(model.plant, model.context, model.info.task_frame)
-        common = dict(J=rq.J, H=rq.H, Lambda_inv=rq.Lambda_inv, params=params)
-        try:
-            base = _verdict(
-                classify(
-                    U=rq.U, sigma=rq.sigma, V=rq.V, lambda_dir=rq.lambda_dir, **common
-                )
-            )
-        except Exception:  # the controller would have failed here: no verdict
-            continue
+        flips = []
         for _ in range(FLIPS_PER_STATE):
             U, sigma, V = flipped_svd(rq.U, rq.sigma, rq.V, rng)
             assert V.shape == (n, n)
-            lam = lambda_per_direction(sigma, V, rq.A_inv)
+            flips.append((U, sigma, V, lambda_per_direction(sigma, V, rq.A_inv)))
+        for corner in corner_sets:
+            common = dict(J=rq.J, H=rq.H, Lambda_inv=rq.Lambda_inv, params=corner)
             try:
-                verdict = _verdict(
-                    classify(U=U, sigma=sigma, V=V, lambda_dir=lam, **common)
+                base = _verdict(
+                    classify(
+                        U=rq.U,
+                        sigma=rq.sigma,
+                        V=rq.V,
+                        lambda_dir=rq.lambda_dir,
+                        **common,
+                    )
                 )
-            except Exception:
-                verdict = None  # failing on a valid SVD is a change too
-            checks += 1
-            changes += verdict != base
+            except Exception:  # the controller would have failed here
+                continue
+            for U, sigma, V, lam in flips:
+                try:
+                    verdict = _verdict(
+                        classify(U=U, sigma=sigma, V=V, lambda_dir=lam, **common)
+                    )
+                except Exception:
+                    verdict = None  # failing on a valid SVD is a change too
+                checks += 1
+                changes += verdict != base
     return checks, changes
 
 

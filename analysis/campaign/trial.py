@@ -30,7 +30,6 @@ from singularity_osc.analysis.metrics import (
 )
 from singularity_osc.analysis.outputs import json_ready
 from singularity_osc.analysis.run import check_duration, collect_log, logged_signals
-from singularity_osc.core.classification import ClassifierParams
 from singularity_osc.core.osc import VARIANTS
 from singularity_osc.core.task_control import pose_error
 from singularity_osc.diagrams.closed_loop import ClosedLoop, MakeClosedLoop
@@ -216,10 +215,12 @@ def run_trial(
     spec, log = run.spec, run.log
     model = robot_model(robot)
     q, v = log["q"], log["v"]
-    # TODO(lead): activation_zone=<the loop's controller params>.joint_limits
-    # .activation_zone
+    params = run.loop.scenario.controller_params
     metrics = summarize_log(
-        log, run.loop.robot, run.loop.scenario.controller_params.control_period
+        log,
+        run.loop.robot,
+        params.control_period,
+        activation_zone=params.joint_limits.activation_zone,
     )
 
     e = np.full(6, np.nan)
@@ -235,7 +236,7 @@ def run_trial(
             q,
             v,
             ticks,
-            ClassifierParams(),  # TODO(lead): robot's classifier params
+            params.classifier,
             flip_rng,
         )
     any_nan = metrics["any_nan"] or run.error is not None

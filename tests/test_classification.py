@@ -1,8 +1,15 @@
 """``core.classification.classify`` and ``task_split`` against independent
 computations (finite differences of Drake's forward kinematics, closed-form
-singular joint directions, the reading notes' measured values) and against
-the invariances the module docstring promises (signs, column order,
-degenerate bases, hysteresis, stable slots)."""
+singular joint directions, the reading notes' measured values, the
+eigenvalues of ``J A^-1 J^T`` by ``numpy.linalg.eigvalsh``) and against the
+invariances the module docstring promises (signs, column order, degenerate
+bases, count hysteresis, stable slots).
+
+The neighbourhood test is the paper's (m = the number of eigenvalues of
+``Lambda^-1`` at or below lambda_min, the m smallest singular directions are
+singular), with each robot's own ``lambda_min`` (``RobotSpec.lambda_min``:
+Panda 0.05, PUMA 0.005); the expected counts below are derived from the
+eigenvalues computed here, not from the classifier."""
 
 import dataclasses
 
@@ -12,13 +19,26 @@ from robot_cases import robot_plant
 
 from singularity_osc.core import kinematics
 from singularity_osc.core.classification import TYPE1, TYPE2, ClassifierParams, classify
+from singularity_osc.core.classification_blend import corner_params
 from singularity_osc.core.degenerate import SearchOptions
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.core.task_split import task_split
+from singularity_osc.models import get_robot_spec
 from singularity_osc.models.panda import Q4_OUTSTRETCHED, Q_AXES137, Q_READY
 from singularity_osc.models.puma560 import NAMED_POSES as PUMA_POSES
 
-PARAMS = ClassifierParams()
+# Each robot's classifier: the library defaults with its lambda_min.
+PARAMS = {
+    name: ClassifierParams(lambda_min=get_robot_spec(name).lambda_min)
+    for name in ("panda", "puma560")
+}
+PANDA, PUMA = PARAMS["panda"], PARAMS["puma560"]
+# The PUMA's wide-gap classification (``wide_degeneracy_gap``, 0.01): one of
+# the four that ``core.classification_blend.classify_tick`` computes where a
+# cluster may form or split.
+PUMA_WIDE_GAP = corner_params(PUMA, (1, 0))
+# The two robots of these tests differ in their number of joints.
+ROBOT_OF = {7: "panda", 6: "puma560"}
 # The q4 / q6 counter-rotation: the wrist lock's singular joint direction.
 WRIST_V = np.array([0, 0, 0, 1, 0, -1]) / np.sqrt(2)
 # PUMA shoulder offset d3 [m] (puma560.sdf, link 3 pose; Corke's DH).
@@ -33,8 +53,25 @@ def quantities(name, q, tool_offset=None):
     return compute_robot_quantities(plant, context, info.task_frame)
 
 
-def run(rq, params=PARAMS, previous=(), U=None, V=None):
-    """``classify`` on ``rq``, optionally with another SVD basis."""
+def params_of(rq) -> ClassifierParams:
+    return PARAMS[ROBOT_OF[rq.num_joints]]
+
+
+def eigenvalues(rq) -> np.ndarray:
+    """The eigenvalues of ``J A^-1 J^T``, ascending, from J and A alone (not
+    from ``rq.Lambda_inv``, ``rq.A_inv`` or ``rq.eigenvalues``)."""
+    return np.linalg.eigvalsh(rq.J @ np.linalg.solve(rq.A, rq.J.T))
+
+
+def expected_count(rq, lambda_min) -> int:
+    """The paper's m: eigenvalues of Lambda^-1 at or below lambda_min."""
+    return int(np.count_nonzero(eigenvalues(rq) <= lambda_min))
+
+
+def run(rq, params=None, previous=(), U=None, V=None):
+    """``classify`` on ``rq`` (with its robot's parameters unless given),
+    optionally with another SVD basis."""
+    params = params_of(rq) if params is None else params
     return classify(
         J=rq.J,
         H=rq.H,
@@ -121,9 +158,14 @@ def fd_displacement(name, q, u, v, e=1e-4):
 
 def test_puma_elbow_lock_is_one_type1_with_the_measured_displacement():
     q = puma("elbow_lock")
-    c = run(quantities("puma560", q))
+    rq = quantities("puma560", q)
+    c = run(rq)
+    # Eigenvalues of Lambda^-1 here: (0, 0.117, ...): one below 0.005.
+    assert expected_count(rq, PUMA.lambda_min) == 1
     assert kinds(c) == [(0, TYPE1)]
     (d,) = c.directions
+    # lambda_i is the matched (smallest) eigenvalue.
+    assert d.lam == pytest.approx(max(eigenvalues(rq)[0], 0.0), abs=1e-12)
     # Independent: null vectors of the SVD of a finite-difference Jacobian
     # (its sigma_6 is ~1e-10, sigma_5 = 0.34: the null vectors are accurate
     # to ~1e-9), and d_s as a finite difference of J_fd v.
@@ -143,7 +185,10 @@ def test_puma_elbow_lock_is_one_type1_with_the_measured_displacement():
 @pytest.mark.parametrize("q6", [-0.2, 1.3])
 def test_puma_wrist_lock_is_one_type2_along_the_q4_q6_counter_rotation(q6):
     q = puma("wrist_lock", q6=q6)
-    c = run(quantities("puma560", q))
+    rq = quantities("puma560", q)
+    c = run(rq)
+    # (0, 0.0144, ...): the second eigenvalue is above the PUMA's 0.005.
+    assert expected_count(rq, PUMA.lambda_min) == 1
     assert kinds(c) == [(0, TYPE2)]
     (d,) = c.directions
     # q5 = 0 exactly makes z4 = z6: the counter-rotation is an exact null
@@ -169,7 +214,9 @@ def check_puma_double(c, rq):
         assert np.linalg.norm(rq.J.T @ d.u) < 1e-9
     assert abs(t1.u @ t2.u) < 1e-6 and abs(t1.v @ t2.v) < 1e-6
     assert abs(t2.v @ WRIST_V) == pytest.approx(1.0, abs=1e-6)
-    assert abs(t2.d_s) < 1e-6 < PARAMS.d_min < abs(t1.d_s)
+    assert abs(t2.d_s) < 1e-6 < PUMA.d_min < abs(t1.d_s)
+    # Two eigenvalues of Lambda^-1 are 0 (the third is 0.177).
+    assert expected_count(rq, PUMA.lambda_min) == 2
     return t1, t2
 
 
@@ -232,10 +279,19 @@ def test_puma_shoulder_lock_is_type1_because_of_the_shoulder_offset(tool, rel):
     on a circle of radius d3 and moves it inward along u_s by d3 (e v_1)^2 / 2
     at second order: |d_s| = |u^T (v^T H v)| = d3 v_1^2 ~ 0.053 > d_min.
     With d3 = 0 that displacement would vanish (Type 2, as in Fig. 1).
+
+    How many directions: the eigenvalues of ``J A^-1 J^T`` (eigvalsh here)
+    are (0, 0.0094, 0.15, ...) at the flange, so at the PUMA's lambda_min =
+    0.005 exactly one is singular; at 0.01 (the library default, which the
+    PUMA does not use) the lateral reach's 0.0094 would join it.
     """
     rq = quantities("puma560", puma("shoulder_lock"), tool_offset=tool)
+    eig = eigenvalues(rq)
+    assert eig[0] < 1e-12 and PUMA.lambda_min < eig[1] < 0.01 < eig[2]
     c = run(rq)
+    assert expected_count(rq, PUMA.lambda_min) == 1
     assert kinds(c) == [(0, TYPE1)]
+    assert len(run(rq, dataclasses.replace(PUMA, lambda_min=0.01)).directions) == 2
     (d,) = c.directions
     assert abs(d.d_s) == pytest.approx(PUMA_D3 * d.v[0] ** 2, rel=rel)
     assert abs(d.d_s) == pytest.approx(0.053, abs=0.001)
@@ -250,7 +306,10 @@ def test_puma_shoulder_lock_is_type1_because_of_the_shoulder_offset(tool, rel):
 @pytest.mark.parametrize("seed", range(4))
 def test_panda_outstretched_is_type1_at_and_near_the_singularity(seed):
     q = panda_outstretched(seed)
-    at = run(quantities("panda", q))
+    rq = quantities("panda", q)
+    # One eigenvalue of Lambda^-1 at 0; the next is 0.10-0.24 > 0.05.
+    assert expected_count(rq, PANDA.lambda_min) == 1
+    at = run(rq)
     assert kinds(at) == [(0, TYPE1)]
     (d_at,) = at.directions
     # At the singularity ker J is 2-D (self-motion + singular direction): the
@@ -276,17 +335,35 @@ def test_panda_outstretched_is_type1_at_and_near_the_singularity(seed):
 def test_panda_outstretched_with_q2_zero_is_still_type1():
     # q2 = 0 adds the q1 / q3 counter-rotation to the kernel (notes §3.2).
     q = np.array([0.0, 0.0, 0.0, Q4_OUTSTRETCHED, 0.0, 1.0, 0.0])
-    c = run(quantities("panda", q))
+    rq = quantities("panda", q)
+    assert expected_count(rq, PANDA.lambda_min) == 1  # (0, 0.238, ...)
+    c = run(rq)
     assert kinds(c) == [(0, TYPE1)]
 
 
 @pytest.mark.parametrize("seed", [None, 0, 1, 2])
 def test_panda_axes_1_3_7_collinear_is_type2(seed):
+    """The zero singular value is Type 2. Along this family a second singular
+    value is small too (0.035-0.048): its eigenvalue of Lambda^-1 (eigvalsh
+    here) is 0.011 at ``Q_AXES137`` and 0.035 at seed 1, below the Panda's
+    0.05, so the neighbourhood holds two directions there, the second one a
+    simple Type 1 direction (checked by finite differences); at seeds 0 and
+    2 it is 0.068 and 0.065, and the zero direction is alone."""
     q = np.array(Q_AXES137) if seed is None else panda_axes137(seed)
     rq = quantities("panda", q)
     c = run(rq)
-    assert kinds(c) == [(0, TYPE2)]
-    (d,) = c.directions
+    count = expected_count(rq, PANDA.lambda_min)
+    assert count == {None: 2, 0: 1, 1: 2, 2: 1}[seed]
+    assert kinds(c) == [(0, TYPE2), (1, TYPE1)][:count]
+    d = c.directions[0]
+    if count == 2:
+        d1 = c.directions[1]
+        assert not d1.degenerate and not d1.at_zero
+        assert d1.sigma == pytest.approx(rq.sigma[4], rel=1e-9)
+        assert d1.lam == pytest.approx(eigenvalues(rq)[1], rel=1e-6)
+        d_fd = fd_displacement("panda", q, d1.u, d1.v)
+        assert abs(d_fd) > 10 * PANDA.d_min
+        assert d1.d_s == pytest.approx(d_fd, abs=1e-5)
     # Equal columns 1, 3, 7 of J: v is a counter-rotation of those joints.
     np.testing.assert_allclose(rq.J[:, 0], rq.J[:, 2], atol=1e-9)
     np.testing.assert_allclose(rq.J[:, 0], rq.J[:, 6], atol=1e-9)
@@ -296,28 +373,48 @@ def test_panda_axes_1_3_7_collinear_is_type2(seed):
 
 
 def test_panda_ready_pose_is_regular():
-    c = run(quantities("panda", Q_READY))
+    rq = quantities("panda", Q_READY)
+    # Its smallest eigenvalue of Lambda^-1 is 0.094 (models.panda).
+    assert eigenvalues(rq)[0] == pytest.approx(0.094, abs=0.001)
+    c = run(rq)
     assert not c.in_neighbourhood and not c.singular_mask.any()
 
 
 @pytest.mark.parametrize("name", ["panda", "puma560"])
-def test_random_poses_are_singular_exactly_when_some_lambda_is_small(name):
+def test_random_poses_are_singular_exactly_when_an_eigenvalue_is_small(name):
+    """The paper's test: the m smallest singular directions are singular, m
+    the number of eigenvalues of ``J A^-1 J^T`` (eigvalsh here) at or below
+    lambda_min, and each carries the matched eigenvalue (the k-th smallest
+    singular value the k-th smallest eigenvalue) as lambda_i; the Rayleigh
+    quotient ``u^T Lambda^-1 u`` stays a diagnostic (``lam_dir``)."""
     _, info, _ = robot_plant(name)
+    params = PARAMS[name]
     rng = np.random.default_rng(11)
-    regular = 0
+    regular = singular = 0
     for q in rng.uniform(info.q_lower, info.q_upper, size=(30, info.num_joints)):
         rq = quantities(name, q)
         c = run(rq)
-        np.testing.assert_array_equal(
-            c.singular_mask, rq.lambda_dir <= PARAMS.lambda_min
-        )
-        # Independent: lambda_i = u_i^T Lambda^-1 u_i >= eig_min(Lambda^-1),
-        # so above lambda_min no direction can be singular.
-        if np.linalg.eigvalsh(rq.Lambda_inv)[0] > PARAMS.lambda_min:
-            assert not c.directions
-            regular += 1
-        assert len(c.directions) == int(c.singular_mask.sum())
-    assert regular >= 10  # about half are regular: not a vacuous test
+        eig = eigenvalues(rq)
+        m = expected_count(rq, params.lambda_min)
+        np.testing.assert_array_equal(c.singular_mask, np.arange(6) >= 6 - m)
+        assert len(c.directions) == m
+        np.testing.assert_allclose(c.eigenvalues, np.maximum(eig, 0), atol=1e-12)
+        regular += m == 0
+        singular += m > 0
+        simple = [d for d in c.directions if not d.degenerate]
+        for d in simple:
+            # The k-th smallest sigma (column 5 - k) gets the k-th smallest
+            # eigenvalue.
+            k = 5 - int(np.argmin(np.abs(rq.sigma - d.sigma)))
+            assert d.lam == pytest.approx(max(eig[k], 0.0), abs=1e-12)
+            assert d.lam_dir == pytest.approx(d.u @ rq.Lambda_inv @ d.u, abs=1e-12)
+        if c.directions:
+            # Ky Fan: the Rayleigh quotients of m orthonormal directions sum
+            # to at least the m smallest eigenvalues.
+            lam_dir = sum(d.lam_dir for d in c.directions)
+            assert lam_dir >= sum(d.lam for d in c.directions) - 1e-12
+    # 14 / 30 (Panda) and 10 / 30 (PUMA) singular: not a vacuous test.
+    assert regular >= 10 and singular >= 5
 
 
 # --- grad sigma (eq. 15) ----------------------------------------------------
@@ -376,6 +473,8 @@ CASES = {
     "panda_outstretched": ("panda", panda_outstretched(0)),
     "panda_near_outstretched": ("panda", panda_outstretched(0) + 0.004 * np.eye(7)[3]),
     "panda_axes137": ("panda", panda_axes137(0)),
+    # A zero Type 2 direction and a simple Type 1 one (sigma_5 = 0.035).
+    "panda_axes137_two": ("panda", np.array(Q_AXES137)),
     "panda_ready": ("panda", np.array(Q_READY)),
 }
 
@@ -418,7 +517,7 @@ def test_flipping_svd_signs_changes_nothing(case):
     rq = quantities(name, q)
     ref = run(rq)
     rng = np.random.default_rng(0)
-    zero = rq.sigma <= PARAMS.zero_tolerance * rq.sigma[0]
+    zero = rq.sigma <= params_of(rq).zero_tolerance * rq.sigma[0]
     for _ in range(4):
         su = rng.choice([-1.0, 1.0], size=6)
         sv = np.concatenate([su, rng.choice([-1.0, 1.0], size=len(q) - 6)])
@@ -475,29 +574,52 @@ def test_previous_of_the_same_tick_is_a_fixed_point(case):
 # --- hysteresis and slots ---------------------------------------------------
 
 
-def test_hysteresis_keeps_a_direction_singular_only_if_it_was():
+def test_count_hysteresis_keeps_a_direction_singular_only_if_it_was():
     q_prev = puma("elbow_lock", q3=PUMA_POSES["elbow_lock"][2] + 0.03)
     q_now = puma("elbow_lock", q3=PUMA_POSES["elbow_lock"][2] + 0.05)
     rq_prev, rq_now = quantities("puma560", q_prev), quantities("puma560", q_now)
-    lam = rq_now.lambda_dir[-1]
-    assert rq_prev.lambda_dir[-1] < lam / 2  # moving away from the singularity
+    lam = eigenvalues(rq_now)[0]
+    assert eigenvalues(rq_prev)[0] < lam / 2  # moving away from the singularity
+    assert eigenvalues(rq_now)[1] > 100 * lam  # the only small one
     # lambda is 10 % above lambda_min: inside the 20 % hysteresis band.
-    params = ClassifierParams(lambda_min=lam / 1.1, hysteresis=0.2)
+    params = dataclasses.replace(PUMA, lambda_min=lam / 1.1, hysteresis=0.2)
     (prev,) = run(rq_prev, params).directions
     assert not run(rq_now, params).directions
     (d,) = run(rq_now, params, previous=[prev]).directions
     assert d.kind == TYPE1 and d.slot == prev.slot and d.u @ prev.u > 0.99
+    assert d.lam == pytest.approx(lam, abs=1e-12)
     # Outside the band, or without hysteresis, it leaves.
     for leave in (
-        ClassifierParams(lambda_min=lam / 1.3, hysteresis=0.2),
-        ClassifierParams(lambda_min=lam / 1.1, hysteresis=0.0),
+        dataclasses.replace(params, lambda_min=lam / 1.3),
+        dataclasses.replace(params, hysteresis=0.0),
     ):
         assert not run(rq_now, leave, previous=[prev]).directions
-    # The margin is only for a direction that was singular: a previous
-    # direction along another task direction (u_1, far from u_6) keeps
-    # nothing in.
-    other = dataclasses.replace(prev, u=rq_now.U[:, 0])
-    assert not run(rq_now, params, previous=[other]).directions
+    # (The hysteresis is on the count m, not per direction: an earlier test
+    # that a previous direction along another task direction kept nothing
+    # in tested the Rayleigh-quotient test, which is gone.)
+
+
+def test_count_hysteresis_never_adds_more_than_last_tick_had():
+    """m = max(m_now, min(m_prev, #{eig <= lambda_min (1 + hysteresis)})):
+    at the PUMA's near-double posture both eigenvalues (1e-5, 1e-4,
+    eigvalsh here) are small; a threshold between them gives m = 1 fresh,
+    m = 2 after a tick with two directions when both are within the widened
+    band, and still m = 1 when only one was singular last tick."""
+    q3 = PUMA_POSES["elbow_lock"][2]
+    rq = quantities("puma560", puma("elbow_wrist_double", q3=q3 + 0.02, q5=0.01))
+    e1, e2 = eigenvalues(rq)[:2]
+    assert 0 < e1 < e2 / 5 and eigenvalues(rq)[2] > 0.1
+    two = run(rq, dataclasses.replace(PUMA, lambda_min=2 * e2)).directions
+    assert len(two) == 2
+    params = dataclasses.replace(PUMA, lambda_min=e2 / 1.1, hysteresis=0.2)
+    assert expected_count(rq, params.lambda_min) == 1
+    assert len(run(rq, params).directions) == 1
+    assert len(run(rq, params, previous=two).directions) == 2
+    (one,) = run(rq, params).directions
+    assert len(run(rq, params, previous=[one]).directions) == 1
+    # The band counts eigenvalues, whatever last tick's directions were.
+    narrow = dataclasses.replace(params, lambda_min=e2 / 1.3)
+    assert len(run(rq, narrow, previous=two).directions) == 1
 
 
 def test_slots_follow_the_directions_when_the_svd_order_swaps():
@@ -507,8 +629,16 @@ def test_slots_follow_the_directions_when_the_svd_order_swaps():
     # the smaller singular value; tick 2: the elbow direction has.
     rq1 = quantities("puma560", puma("elbow_wrist_double", q3=q3 + 0.25, q5=0.02))
     rq2 = quantities("puma560", puma("elbow_wrist_double", q3=q3 + 0.03, q5=0.07))
+    # Both directions in the neighbourhood at both ticks: tick 2's second
+    # eigenvalue of Lambda^-1 is 0.00507, just above the PUMA's 0.005, so
+    # this test of the slots uses 0.01 (both ticks: two eigenvalues below it,
+    # the third at 0.18).
+    params = dataclasses.replace(PUMA, lambda_min=0.01)
     for rq in (rq1, rq2):
-        assert rq.sigma[4] - rq.sigma[5] > 1.2 * PARAMS.degeneracy_gap * rq.sigma[0]
+        assert expected_count(rq, params.lambda_min) == 2
+        assert (
+            rq.sigma[4] - rq.sigma[5] > 1.2 * params.wide_degeneracy_gap * rq.sigma[0]
+        )
 
     def slots(c):
         """{"wrist" or "elbow": slot}, the wrist by its q4 / q6 joint direction."""
@@ -518,12 +648,12 @@ def test_slots_follow_the_directions_when_the_svd_order_swaps():
             for d in c.directions
         }
 
-    tick1 = run(rq1)
+    tick1 = run(rq1, params)
     assert slots(tick1) == {"wrist": 0, "elbow": 1}
     # Without previous the slots go by SVD order, so they swap ...
-    assert slots(run(rq2)) == {"wrist": 1, "elbow": 0}
+    assert slots(run(rq2, params)) == {"wrist": 1, "elbow": 0}
     # ... with previous each direction keeps its slot and its sign.
-    tick2 = run(rq2, previous=tick1.directions)
+    tick2 = run(rq2, params, previous=tick1.directions)
     assert slots(tick2) == {"wrist": 0, "elbow": 1}
     for a, b in zip(tick2.directions, tick1.directions, strict=True):
         assert a.u @ b.u > 0.9 and a.v @ b.v > 0.9
@@ -539,8 +669,13 @@ def test_near_the_double_zero_the_search_unmixes_the_svd():
     # d_min) and the elbow direction (Type 1).
     q3 = PUMA_POSES["elbow_lock"][2]
     rq = quantities("puma560", puma("elbow_wrist_double", q3=q3 + 0.02, q5=0.01))
-    assert 0 < rq.sigma[4] - rq.sigma[5] < 0.1 * PARAMS.degeneracy_gap * rq.sigma[0]
-    literal = run(rq, dataclasses.replace(PARAMS, degeneracy_gap=1e-9))
+    assert expected_count(rq, PUMA.lambda_min) == 2  # (1e-5, 1e-4, 0.18, ...)
+    # gap 0.0013, sigma_1 1.95: inside the narrow degeneracy gap (0.0097).
+    assert 0 < rq.sigma[4] - rq.sigma[5] < 0.2 * PUMA.degeneracy_gap * rq.sigma[0]
+    literal = run(
+        rq,
+        dataclasses.replace(PUMA, degeneracy_gap=1e-9, wide_degeneracy_gap=1e-9),
+    )
     assert [d.kind for d in literal.directions] == [TYPE1, TYPE1]
     assert all(abs(d.v @ WRIST_V) < 0.99 for d in literal.directions)
     searched = run(rq)
@@ -548,7 +683,14 @@ def test_near_the_double_zero_the_search_unmixes_the_svd():
     by_kind = {d.kind: d for d in searched.directions}
     assert sorted(by_kind) == [TYPE1, TYPE2]
     assert abs(by_kind[TYPE2].v @ WRIST_V) > 0.9999
-    assert abs(by_kind[TYPE2].d_s) < 1e-3 * PARAMS.d_min
+    assert abs(by_kind[TYPE2].d_s) < 1e-3 * PUMA.d_min
+    # Inside a degenerate cluster the eigenvalues go to the directions in
+    # the order of u^T Lambda^-1 u: the smaller to the one with less inverse
+    # inertia along u.
+    eig = eigenvalues(rq)[:2]
+    a, b = sorted(searched.directions, key=lambda d: d.u @ rq.Lambda_inv @ d.u)
+    assert a.lam == pytest.approx(eig[0], abs=1e-12)
+    assert b.lam == pytest.approx(eig[1], abs=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -684,7 +826,12 @@ def test_type_hysteresis_keeps_a_drifting_wrist_direction_s_type():
         (d,) = c.directions
         return d
 
-    params = ClassifierParams(lambda_min=0.02)
+    # The PUMA's lambda_min (0.005): one eigenvalue of Lambda^-1 below it
+    # (0.00001-0.0006 along this sweep; the next is 0.0144, eigvalsh). The
+    # earlier 0.02 would now also take that second direction in.
+    params = PUMA
+    for q5 in (0.006, 0.015, 0.025, 0.04):
+        assert expected_count(wrist(q5), params.lambda_min) == 1
     in_band = wrist(0.025)  # |d_s| ~ 0.012
     literal = single(run(in_band, params))
     assert literal.kind == TYPE1 and 0.005 < abs(literal.d_s) < 0.015
@@ -708,11 +855,11 @@ def test_classify_quantities_matches_classify_and_skips_the_hessian_when_regular
     from singularity_osc.core.classification import classify_quantities
 
     regular = quantities("panda", Q_READY)
-    c = classify_quantities(regular, PARAMS)
+    c = classify_quantities(regular, PANDA)
     assert not c.directions and not c.singular_mask.any()
     assert "H" not in vars(regular)  # the lazy Hessian was never computed
     singular = quantities("puma560", PUMA_POSES["elbow_wrist_double"])
-    a, b = classify_quantities(singular, PARAMS), run(singular)
+    a, b = classify_quantities(singular, PUMA), run(singular)
     assert kinds(a) == kinds(b)
     for d, e in zip(a.directions, b.directions, strict=True):
         np.testing.assert_allclose(d.v, e.v, atol=1e-12)
@@ -727,10 +874,17 @@ def test_a_non_zero_degenerate_cluster_is_classified_independently_of_its_basis(
     odd cubic with a zero on every great circle, and whether the Type 2
     search found it depended on the basis: this posture is from a PUMA
     campaign (seed 0, trial 230, tick 833) where SVD sign flips changed the
-    verdict between "1, 1" and "1, 2"."""
+    verdict between "1, 1" and "1, 2".
+
+    The gap (0.017, 0.0088 sigma_1) is now between the narrow (0.005) and
+    the wide (0.01) degeneracy gap: a cluster of the wide-gap classification
+    (``PUMA_WIDE_GAP``), two simple values in the narrow one. Both
+    eigenvalues of Lambda^-1 (0.0006, 0.0016) are below the PUMA's 0.005."""
     q = [-1.564443, 1.554153, -1.341219, -0.484171, -1.301829, -1.333983]
     rq = quantities("puma560", q)
-    base = run(rq)
+    assert expected_count(rq, PUMA.lambda_min) == 2
+    assert not any(d.degenerate for d in run(rq).directions)
+    base = run(rq, PUMA_WIDE_GAP)
     cluster = [i for i in range(6) if base.singular_mask[i]]
     assert len(cluster) == 2 and rq.sigma[cluster[-1]] > 0.01
     assert all(d.degenerate for d in base.directions)
@@ -740,7 +894,7 @@ def test_a_non_zero_degenerate_cluster_is_classified_independently_of_its_basis(
     # The spans do not change, so neither may the verdict.
     U[:, cluster] = U[:, cluster] @ R
     V[:, cluster] = V[:, cluster] @ R
-    rotated = run(rq, U=U, V=V)
+    rotated = run(rq, PUMA_WIDE_GAP, U=U, V=V)
     assert sorted(d.kind for d in rotated.directions) == sorted(
         d.kind for d in base.directions
     )
@@ -752,16 +906,22 @@ def test_a_two_direction_cluster_verdict_does_not_depend_on_its_signs(signs):
     local minima on the circle, the global one Type 2 (d = 0.0008). A local
     search from the eq. (11) start found it or not depending on the signs of
     the (u, v) pairs (the chart flips with them): PUMA campaign seed 0,
-    trial 817, tick 150. The closed-form circle optimum finds it always."""
+    trial 817, tick 150. The closed-form circle optimum finds it always.
+
+    As above, a cluster of the wide-gap classification (gap 0.0096 sigma_1);
+    eigenvalues 0.0005 and 0.0046, both below the PUMA's 0.005."""
     q = [2.378497, 2.409623, -3.065643, 2.110694, -0.098436, -4.184951]
     rq = quantities("puma560", q)
+    assert expected_count(rq, PUMA.lambda_min) == 2
     S = np.diag([1.0, 1.0, 1.0, 1.0, *signs])
-    c = run(rq, U=rq.U @ S, V=rq.V @ S)
+    c = run(rq, PUMA_WIDE_GAP, U=rq.U @ S, V=rq.V @ S)
     cluster = [i for i in range(6) if c.singular_mask[i]]
     assert cluster == [4, 5]
     assert (
         rq.sigma[5] > 0.02
-        and rq.sigma[4] - rq.sigma[5] < PARAMS.degeneracy_gap * rq.sigma[0]
+        and PUMA.degeneracy_gap * rq.sigma[0]
+        < rq.sigma[4] - rq.sigma[5]
+        < PUMA_WIDE_GAP.degeneracy_gap * rq.sigma[0]
     )
     assert sorted(d.kind for d in c.directions) == [TYPE1, TYPE2]
     (t2,) = [d for d in c.directions if d.kind == TYPE2]

@@ -1,11 +1,14 @@
 """``core.strategies`` (eqs. 15-19) against independent computations.
 
-Inputs are real: ``compute_robot_quantities`` + ``classify`` + ``task_split``
-near and at the PUMA elbow lock, the Panda outstretched elbow and the Type 2
-postures of both arms. Oracles: eqs. (15)-(19) written out again here (the
-blend included), the literal induced acceleration ``A^-1 (u^T J N_ns)^T F*_s``
-of eq. (16), finite differences of the singular values of Drake's Jacobian
-(for "toward / away"), and forward kinematics (which way the arm moves).
+Inputs are real: ``compute_robot_quantities`` + ``classify`` (each robot's
+``lambda_min``) + ``task_split`` near and at the PUMA elbow lock, the Panda
+outstretched elbow and the Type 2 postures of both arms. Oracles: eqs.
+(15)-(19) written out again here (the blend included), the literal induced
+acceleration ``A^-1 (u^T J N_ns)^T F*_s`` of eq. (16), finite differences of
+the singular values of Drake's Jacobian (for "toward / away"), forward
+kinematics (which way the arm moves), a walk along +-grad sigma to the
+joint limits (the headroom side), and bounds from the blend's largest slope
+(continuity of the blended values).
 """
 
 import dataclasses
@@ -25,14 +28,21 @@ from singularity_osc.core.classification import (
 )
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.core.strategies import (
+    SIDE_MEMORY_OVERLAP,
     Type1Params,
     Type2Params,
+    blended_type1_task,
+    crossing_headroom,
     induced_acceleration_direction,
     initial_type2_side,
+    rotation_direction,
+    strategy_gamma,
     type1_task,
+    type2_side,
     type2_task,
 )
 from singularity_osc.core.task_split import task_split
+from singularity_osc.models import get_robot_spec
 from singularity_osc.models.panda import Q_AXES137, Q_OUTSTRETCHED
 from singularity_osc.models.puma560 import NAMED_POSES as PUMA_POSES
 from singularity_osc.models.puma560 import Q3_ELBOW_LOCK
@@ -78,7 +88,9 @@ def make_case(name, q, v=None) -> Case:
     plant.SetPositions(context, q)
     plant.SetVelocities(context, np.zeros(info.num_joints) if v is None else v)
     rq = compute_robot_quantities(plant, context, info.task_frame)
-    c = classify_quantities(rq, ClassifierParams())
+    c = classify_quantities(
+        rq, ClassifierParams(lambda_min=get_robot_spec(name).lambda_min)
+    )
     split = task_split(c, rq.U, rq.J, rq.A_inv, rq.Lambda_inv)
     S, W = (plant.GetFrameByName(f).CalcPoseInWorld(context).translation()
             for f in REACH_FRAMES[name])  # fmt: skip
@@ -121,17 +133,28 @@ def unit(x):
     return x / np.linalg.norm(x)
 
 
-def run_type1(case, d, F, params=T1):
-    return type1_task(
-        d,
+def type1_arguments(case, F):
+    """``type1_task``'s arguments but the direction and the parameters."""
+    info = robot_plant(case.name)[1]
+    return dict(
         F_star=F,
         qd=case.rq.v,
         A_inv=case.rq.A_inv,
         N_ns=case.split.N_ns,
         H=case.rq.H,
         lambda_min=case.classification.lambda_min,
-        params=params,
+        q=case.q,
+        q_lower=info.q_lower,
+        q_upper=info.q_upper,
     )
+
+
+def run_type1(case, d, F, params=T1):
+    return type1_task(d, params=params, **type1_arguments(case, F))
+
+
+def rotation_of(case, d):
+    return rotation_direction(d, case.rq.A_inv, case.split.N_ns)
 
 
 def run_type2(case, d, F, side, params=T2):
@@ -139,8 +162,7 @@ def run_type2(case, d, F, side, params=T2):
         d,
         F_star=F,
         qd=case.rq.v,
-        A_inv=case.rq.A_inv,
-        N_ns=case.split.N_ns,
+        rotation=rotation_of(case, d),
         side=side,
         params=params,
     )
@@ -509,8 +531,143 @@ def test_type1_zero_gradient_gives_no_motion():
     assert np.isfinite(t.gamma)
 
 
+def walked_headroom(g, q, q_lower, q_upper, step=1e-3, longest=20.0):
+    """How far q can move along the unit g before a joint leaves its limits,
+    by walking in steps (no formula of the package)."""
+    t = np.arange(0.0, longest, step)
+    path = q + t[:, None] * g
+    outside = np.any((path > q_upper) | (path < q_lower), axis=1)
+    return float(t[np.argmax(outside)] if outside.any() else longest)
+
+
+def test_crossing_headroom_picks_the_side_with_more_room():
+    rng = np.random.default_rng(12)
+    for name in ("panda", "puma560"):
+        info = robot_plant(name)[1]
+        lower, upper = info.q_lower, info.q_upper
+        checked = 0
+        for _ in range(200):
+            q = rng.uniform(lower, upper)
+            g = unit(rng.standard_normal(len(q)))
+            plus = walked_headroom(g, q, lower, upper)
+            minus = walked_headroom(-g, q, lower, upper)
+            if abs(plus - minus) < 0.01:
+                continue  # too close to call with 1e-3 steps
+            assert crossing_headroom(g, q, lower, upper) == (
+                1.0 if plus > minus else -1.0
+            )
+            checked += 1
+        assert checked > 150
+
+
+@pytest.mark.parametrize("key", AT_TYPE1)
+def test_type1_at_the_singularity_with_crossing_side_0_leaves_toward_more_room(key):
+    case = at_type1(key)
+    d = only(case, TYPE1)
+    info = robot_plant(case.name)[1]
+    F = 1.2 * np.r_[-case.outward, 0.1, 0.0, -0.2]  # pull inward: retract
+    t = run_type1(case, d, F)  # T1: crossing_side 0
+    assert T1.crossing_side == 0 and not t.toward
+    g = unit(d.grad_sigma)
+    plus = walked_headroom(g, case.q, info.q_lower, info.q_upper)
+    minus = walked_headroom(-g, case.q, info.q_lower, info.q_upper)
+    assert abs(plus - minus) > 0.05
+    side = 1.0 if plus > minus else -1.0
+    eta, _ = expected_away_at(case, d, F, dataclasses.replace(T1, crossing_side=1))
+    np.testing.assert_allclose(t.qd_desired, side * T1.v_max * eta * g, atol=1e-12)
+    # Without q and the limits crossing_side 0 cannot decide.
+    with pytest.raises(ValueError, match="crossing_side"):
+        type1_task(
+            d,
+            params=T1,
+            **{**type1_arguments(case, F), "q": None, "q_lower": None},
+        )
+
+
+def blend_slope(beta):
+    """The largest slope of eq. (17)'s w_beta on [0, 1] (at x = 0)."""
+    return beta * math.pi / 2 / (1 - math.exp(-beta))
+
+
+def run_blended(case, d, F, params=T1):
+    return blended_type1_task(d, params=params, **type1_arguments(case, F))
+
+
+@pytest.mark.parametrize("inward", [False, True])
+@pytest.mark.parametrize("key", NEAR_TYPE1)
+def test_blended_type1_is_type1_above_the_zero_band(key, inward):
+    case = near_type1(key)
+    d = only(case, TYPE1)
+    assert d.sigma >= T1.zero_band
+    F = 1.5 * np.r_[(-1 if inward else 1) * case.outward, 0.2, -0.1, 0.3]
+    a, b = run_blended(case, d, F), run_type1(case, d, F)
+    e = expected_type1_near(case, d, F)
+    assert a.toward is b.toward is e["toward"]
+    np.testing.assert_array_equal(a.qd_desired, b.qd_desired)
+    assert a.gamma == b.gamma and a.eta == b.eta
+    # At exactly sigma = zero_band too.
+    at_band = dataclasses.replace(d, sigma=T1.zero_band)
+    assert run_blended(case, at_band, F).gamma == b.gamma
+
+
+@pytest.mark.parametrize("crossing_side", [1, -1])
+@pytest.mark.parametrize("key", AT_TYPE1)
+def test_blended_type1_at_sigma_zero_is_the_at_singularity_branch(key, crossing_side):
+    case = at_type1(key)
+    d = only(case, TYPE1)
+    params = dataclasses.replace(T1, crossing_side=crossing_side)
+    # Away (pull inward): eq. (18)'s crossing at the force speed.
+    F = 1.2 * np.r_[-case.outward, 0.1, 0.0, -0.2]
+    t = run_blended(case, dataclasses.replace(d, sigma=0.0), F, params)
+    eta, qd_d = expected_away_at(case, d, F, params)
+    assert not t.toward
+    assert t.eta == pytest.approx(eta, abs=1e-12)
+    np.testing.assert_allclose(t.qd_desired, qd_d, atol=1e-12)
+    assert t.gamma == pytest.approx(d.v @ (-T1.kv * (case.rq.v - qd_d)), abs=1e-12)
+    # Toward (push outward): the posture is held.
+    t = run_blended(case, dataclasses.replace(d, sigma=0.0), -F, params)
+    assert t.toward and t.eta == 0.0
+    np.testing.assert_allclose(t.qd_desired, 0.0, atol=1e-15)
+
+
+@pytest.mark.parametrize("inward", [False, True])
+@pytest.mark.parametrize("key", AT_TYPE1)
+def test_blended_type1_is_continuous_in_sigma(key, inward):
+    """A sweep of sigma across [0, zero_band] (the robot state fixed): the
+    value moves from the at-singularity branch to the normal one with steps
+    of at most |gamma_normal - gamma_zero| w'_max h / zero_band, where a
+    switch at the classifier's zero tolerance stepped by the whole
+    difference."""
+    case = at_type1(key)
+    d = only(case, TYPE1)
+    F = 1.2 * np.r_[(-1 if inward else 1) * case.outward, 0.1, 0.0, -0.2]
+    sweep = np.linspace(0.0, 1.2 * T1.zero_band, 241)
+    tasks = [run_blended(case, dataclasses.replace(d, sigma=x), F) for x in sweep]
+    gamma = np.array([t.gamma for t in tasks])
+    qd_d = np.array([t.qd_desired for t in tasks])
+    g_zero, g_normal = gamma[0], gamma[-1]
+    if inward:
+        # Away: the branches differ (eq. 16's alignment speed against eq.
+        # 18's force speed), so a switch would step ...
+        assert abs(g_normal - g_zero) > 1.0
+    else:
+        # Toward: both hold the posture (eq. 17's lambda term is 0 here).
+        assert abs(g_normal - g_zero) < 1e-9
+    # ... the sweep does not.
+    h = sweep[1] - sweep[0]
+    slope = blend_slope(T1.beta_zero) / T1.zero_band
+    bound = abs(g_normal - g_zero) * slope * h
+    assert np.max(np.abs(np.diff(gamma))) <= bound * (1 + 1e-9) + 1e-12
+    qd_bound = np.linalg.norm(qd_d[-1] - qd_d[0]) * slope * h
+    assert np.max(np.linalg.norm(np.diff(qd_d, axis=0), axis=1)) <= qd_bound + 1e-12
+    # Monotone between the two branches, and at the normal one from the band.
+    assert np.all(np.diff(gamma) * np.sign(g_normal - g_zero) >= -1e-12)
+    assert np.all(gamma[sweep >= T1.zero_band] == g_normal)
+
+
 # ------------------------------------------------------------------ Type 2
 
+F_STAR_PUMA = np.array([0.3, -0.5, 0.4, 0.2, 0.1, -0.3])
 TYPE2_CASES = {
     "puma_wrist_lock": ("puma560", PUMA_POSES["wrist_lock"], None, 0.0),
     "puma_wrist_lock+0.02": ("puma560", PUMA_POSES["wrist_lock"], 4, 0.02),
@@ -527,9 +684,10 @@ def type2_case(key):
 
 
 def expected_type2(case, d, F, side, params=T2):
-    """Eq. (19): qd_d = v_max w(|u^T F*/|F*||) side * unit(A^-1 N_ns^T v)."""
+    """Eq. (19): qd_d = v_max w(|c|) side * unit(A^-1 N_ns^T v), with c =
+    u^T F* / max(|F*|, alignment_floor)."""
     a = case.rq.A_inv @ case.split.N_ns.T @ d.v
-    c = float(d.u @ F) / np.linalg.norm(F)
+    c = float(d.u @ F) / max(np.linalg.norm(F), params.alignment_floor)
     eta = w(abs(c), params.beta)
     qd_d = params.v_max * eta * side * unit(a)
     gamma = float(d.v @ (-params.kv * (case.rq.v - qd_d)))
@@ -543,6 +701,11 @@ def test_type2_follows_eq19(key, side):
     d = only(case, TYPE2)
     rng = np.random.default_rng(5)
     for F in (rng.standard_normal(6), 3.0 * d.u + rng.standard_normal(6), 0.01 * d.u):
+        np.testing.assert_allclose(
+            rotation_of(case, d),
+            unit(case.rq.A_inv @ case.split.N_ns.T @ d.v),
+            atol=1e-12,
+        )
         t = run_type2(case, d, F, side)
         e = expected_type2(case, d, F, side)
         assert t.kind == 2 and t.slot == d.slot
@@ -552,10 +715,94 @@ def test_type2_follows_eq19(key, side):
         np.testing.assert_allclose(t.qd_desired, e["qd_d"], atol=1e-12)
         assert t.gamma == pytest.approx(e["gamma"], abs=1e-10)
         assert 0 < t.eta <= 1
-    # |u^T F*/|F*|| = 1 gives full speed; the blend is scale-free in F*.
-    full = run_type2(case, d, 0.01 * d.u, side)
-    assert full.eta == pytest.approx(1.0, abs=1e-12)
-    assert np.linalg.norm(full.qd_desired) == pytest.approx(T2.v_max, rel=1e-12)
+    # F* along u above the alignment floor gives full speed, scale-free ...
+    for scale in (T2.alignment_floor, 3.0, 100.0):
+        full = run_type2(case, d, scale * d.u, side)
+        assert full.c == pytest.approx(1.0, abs=1e-12)
+        assert full.eta == pytest.approx(1.0, abs=1e-12)
+        assert np.linalg.norm(full.qd_desired) == pytest.approx(T2.v_max, rel=1e-12)
+    # ... below it c = |F*| / floor: the speed goes to 0 with the command
+    # (without a floor it was full speed for any F* along u, however small).
+    small = run_type2(case, d, 0.01 * d.u, side)
+    assert small.c == pytest.approx(0.01 / T2.alignment_floor, rel=1e-12)
+    no_floor = dataclasses.replace(T2, alignment_floor=0.0)
+    assert run_type2(case, d, 0.01 * d.u, side, no_floor).eta == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("key", TYPE2_CASES)
+def test_type2_speed_goes_to_zero_with_the_command(key):
+    case = type2_case(key)
+    d = only(case, TYPE2)
+    rng = np.random.default_rng(8)
+    direction = unit(d.u + 0.5 * rng.standard_normal(6))
+    speeds = []
+    for magnitude in np.geomspace(2.0, 1e-6, 40):
+        t = run_type2(case, d, magnitude * direction, 1.0)
+        speed = np.linalg.norm(t.qd_desired)
+        # |c| <= x = |F*| / floor below the floor, and w(x) <= w'(0) x with
+        # w'(0) = beta pi / 2 / (1 - e^-beta) (w is concave).
+        x = min(1.0, magnitude / T2.alignment_floor)
+        slope = T2.beta * math.pi / 2 / (1 - math.exp(-T2.beta))
+        assert speed <= T2.v_max * min(1.0, slope * x) + 1e-15
+        speeds.append(speed)
+    assert speeds[0] > 0.1 * T2.v_max
+    assert speeds[-1] < 1e-5
+    assert np.all(np.diff(speeds) <= 1e-15)  # monotone in |F*|
+
+
+@pytest.mark.parametrize("key", TYPE2_CASES)
+def test_type2_value_is_continuous_when_the_command_crosses_zero_along_u(key):
+    """Without memory the side is sign(F*_s) (``initial_type2_side``) and it
+    flips when F*_s crosses 0; ``side * w(|c|)`` is continuous there because
+    w(0) = 0: a sweep of F*_s by steps of h changes qd_d by at most v_max
+    w'(0) h / max(|F*|, floor) per step."""
+    case = type2_case(key)
+    d = only(case, TYPE2)
+    rng = np.random.default_rng(9)
+    F_perp = rng.standard_normal(6)
+    F_perp -= (d.u @ F_perp) * d.u
+    rotation = rotation_of(case, d)
+    h = 1e-3
+    slope = T2.beta * math.pi / 2 / (1 - math.exp(-T2.beta))
+    previous = None
+    for t in np.arange(-0.2, 0.2 + h / 2, h):
+        F = F_perp + t * d.u
+        side = type2_side(d, F, rotation, np.zeros_like(rotation))
+        assert side == initial_type2_side(d, F)
+        qd_d = run_type2(case, d, F, side).qd_desired
+        if previous is not None:
+            step = np.linalg.norm(qd_d - previous)
+            bound = T2.v_max * slope * h / max(np.linalg.norm(F_perp), 1.0)
+            assert step <= bound * (1 + 1e-6) + 1e-12
+        previous = qd_d
+
+
+@pytest.mark.parametrize("key", TYPE2_CASES)
+def test_type2_side_continues_last_tick_s_rotation(key):
+    case = type2_case(key)
+    d = only(case, TYPE2)
+    rotation = rotation_of(case, d)
+    n = len(rotation)
+    rng = np.random.default_rng(10)
+    other = rng.standard_normal(n)
+    other -= (rotation @ other) * rotation
+    other = unit(other)
+    for F in (d.u, -d.u, d.u + rng.standard_normal(6)):
+        for kept in (1.0, -1.0):
+            # Last tick rotated along kept * rotation (any scale, a little of
+            # another direction mixed in): the side is kept, whatever F*_s.
+            for scale in (1.0, 0.3, 2.5):
+                previous = scale * (kept * rotation + 0.5 * other)
+                assert type2_side(d, F, rotation, previous) == kept
+        # No memory, or memory of an unrelated rotation (overlap at most
+        # SIDE_MEMORY_OVERLAP of its norm): the induced acceleration's side.
+        initial = 1.0 if d.u @ F >= 0 else -1.0
+        assert type2_side(d, F, rotation, np.zeros(n)) == initial
+        assert type2_side(d, F, rotation, other) == initial
+        just_below = SIDE_MEMORY_OVERLAP * 0.99 * rotation + other
+        assert type2_side(d, F, rotation, -just_below) == initial
+        just_above = SIDE_MEMORY_OVERLAP * 1.5 * rotation + other
+        assert type2_side(d, F, rotation, -just_above) == -1.0
 
 
 @pytest.mark.parametrize("key", TYPE2_CASES)
@@ -571,6 +818,33 @@ def test_type2_side_flips_the_desired_velocity(key):
     np.testing.assert_allclose(
         run_type2(case, d, -F, 1.0).qd_desired, plus.qd_desired, atol=1e-15
     )
+
+
+def test_strategy_gamma_blends_the_two_strategies_by_the_type1_share():
+    case = type2_case("puma_double")
+    t1 = run_type1(case, only(case, TYPE1), F_STAR_PUMA)
+    t2 = run_type2(case, only(case, TYPE2), F_STAR_PUMA, 1.0)
+    assert abs(t1.gamma - t2.gamma) > 0.1
+    for share in (0.0, 0.25, 1.0):
+        assert strategy_gamma(share, t1, t2) == pytest.approx(
+            share * t1.gamma + (1 - share) * t2.gamma, abs=1e-15
+        )
+    # A strategy whose share is 0 is not run (None).
+    assert strategy_gamma(0.0, None, t2) == t2.gamma
+    assert strategy_gamma(1.0, t1, None) == t1.gamma
+
+
+def test_type2_without_a_rotation_gives_zero_speed():
+    case = type2_case("puma_wrist_lock")
+    d = only(case, TYPE2)
+    t = type2_task(
+        d, F_star=d.u, qd=case.rq.v, rotation=np.zeros(6), side=1.0, params=T2
+    )
+    assert t.eta == 0.0
+    np.testing.assert_array_equal(t.qd_desired, np.zeros(6))
+    # rotation_direction is zeros when A^-1 N_ns^T v vanishes.
+    gone = rotation_direction(d, case.rq.A_inv, np.zeros((6, 6)))
+    np.testing.assert_array_equal(gone, np.zeros(6))
 
 
 @pytest.mark.parametrize("key", TYPE2_CASES)
@@ -622,7 +896,7 @@ def test_type2_initial_side_follows_the_induced_acceleration(key):
 # ------------------------------------------------------- parameter checks
 
 TYPE1_FIELDS = ("v_max", "f_max", "beta_lambda", "beta_force", "beta_alignment",
-                "kv", "virtual_step")  # fmt: skip
+                "kv", "virtual_step", "zero_band", "beta_zero")  # fmt: skip
 BAD_VALUES = [0, 0.0, -1.0, math.nan, math.inf]
 
 
@@ -633,15 +907,23 @@ def test_type1_params_refuse_non_positive_values(field, bad):
         Type1Params(**{field: bad})
 
 
-@pytest.mark.parametrize("bad", [0, 2, -2, 0.5, math.nan])
-def test_type1_params_refuse_a_crossing_side_other_than_plus_minus_one(bad):
+@pytest.mark.parametrize("bad", [2, -2, 0.5, math.nan])
+def test_type1_params_refuse_a_crossing_side_other_than_plus_minus_one_or_0(bad):
     with pytest.raises(ValueError, match="crossing_side"):
         Type1Params(crossing_side=bad)
 
 
-def test_type1_params_accept_both_crossing_sides():
+def test_type1_params_accept_both_crossing_sides_and_headroom():
     assert Type1Params(crossing_side=-1).crossing_side == -1
     assert Type1Params(crossing_side=1).crossing_side == 1
+    assert Type1Params().crossing_side == 0  # the default: joint-limit headroom
+
+
+@pytest.mark.parametrize("bad", [-0.1, math.nan, math.inf])
+def test_type2_params_refuse_a_bad_alignment_floor(bad):
+    with pytest.raises(ValueError, match="alignment_floor"):
+        Type2Params(alignment_floor=bad)
+    assert Type2Params(alignment_floor=0.0).alignment_floor == 0.0
 
 
 @pytest.mark.parametrize("bad", BAD_VALUES)

@@ -1,8 +1,10 @@
-"""Task control laws (core.task_control) and the TaskControl system.
+"""Task control laws (core.task_control) and the TaskCommand system without a
+classification (the baselines' task command).
 
 Oracles: rotations built from known axis-angles and scipy's rotation-vector
 exponential, closed forms of the PD law written out by hand, and the steady
-state of the velocity-saturated law."""
+state of the catch-up-bounded law. The per-direction exit transition is in
+``test_direction_exits.py``."""
 
 import dataclasses
 
@@ -17,13 +19,11 @@ from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.core.task_control import (
     ExitTransitionParams,
     TaskGains,
-    pd_task_command,
+    normal_task_command,
     pose_error,
     ramp_max_velocity,
-    velocity_saturated_command,
-    within_tolerance,
 )
-from singularity_osc.systems.task_control import TaskControl
+from singularity_osc.systems.task_command import TaskCommand
 
 GAINS = TaskGains(kp_translation=100.0, kv_translation=20.0, kp_rotation=50.0,
                   kv_rotation=10.0)  # fmt: skip
@@ -129,91 +129,106 @@ def test_bad_exit_parameter_raises_naming_the_field(field, value):
         ExitTransitionParams(**{field: value})
 
 
-# ---------------------------------------------------------------- PD law
+# ---------------------------------------------------------------- normal law
 
 
-def test_pd_command_closed_form():
+def normal(X_WT, V_WT, X_WD, V_WD, A_WD, gains=GAINS):
+    return normal_task_command(pose_error(X_WT, X_WD), V_WT, V_WD, A_WD, gains)
+
+
+def test_normal_command_is_the_pd_law_for_a_small_error():
     X_WT = RigidTransform([0.5, 0.0, 0.4])
-    X_WD = RigidTransform(RotationMatrix.MakeXRotation(0.2), [0.6, -0.1, 0.4])
+    X_WD = RigidTransform(RotationMatrix.MakeXRotation(0.002), [0.501, -0.001, 0.4])
     V_WT = np.array([0.1, 0.0, -0.2, 0.0, 0.3, 0.0])
     V_WD = np.array([0.0, 0.1, 0.0, 0.1, 0.0, 0.0])
     A_WD = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
-    # e = [0.1, -0.1, 0, 0.2, 0, 0]; V_d - V = [-0.1, 0.1, 0.2, 0.1, -0.3, 0].
+    # e = [0.001, -0.001, 0, 0.002, 0, 0]: (kp / kv) |e| = 5 * 0.0014 < 0.2 and
+    # 5 * 0.002 < 0.5, inside both catch-up speeds. V_d - V = [-0.1, 0.1,
+    # 0.2, 0.1, -0.3, 0].
     expected = [
-        1 + 100 * 0.1 + 20 * -0.1,
-        2 + 100 * -0.1 + 20 * 0.1,
+        1 + 100 * 0.001 + 20 * -0.1,
+        2 + 100 * -0.001 + 20 * 0.1,
         3 + 0 + 20 * 0.2,
-        4 + 50 * 0.2 + 10 * 0.1,
+        4 + 50 * 0.002 + 10 * 0.1,
         5 + 0 + 10 * -0.3,
         6,
     ]
     np.testing.assert_allclose(
-        pd_task_command(X_WT, V_WT, X_WD, V_WD, A_WD, GAINS), expected, atol=1e-12
+        normal(X_WT, V_WT, X_WD, V_WD, A_WD), expected, atol=1e-12
     )
 
 
-def test_pd_command_refuses_wrong_sizes():
-    X = RigidTransform()
-    with pytest.raises(ValueError, match="V_WD"):
-        pd_task_command(X, np.zeros(6), X, np.zeros(3), np.zeros(6), GAINS)
+def test_normal_command_refuses_wrong_sizes():
+    for name, args in (
+        ("error", (np.zeros(5), np.zeros(6), np.zeros(6), np.zeros(6))),
+        ("V_WD", (np.zeros(6), np.zeros(6), np.zeros(3), np.zeros(6))),
+        ("A_WD", (np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(7))),
+    ):
+        with pytest.raises(ValueError, match=name):
+            normal_task_command(*args, GAINS)
 
 
-# ---------------------------------------------------------------- saturated law
+def commanded_velocity(error, V_WD, gains):
+    """The velocity at which F* = 0 with A_d = 0 (F* is linear in V)."""
+    return normal_task_command(error, np.zeros(6), V_WD, np.zeros(6), gains) / gains.kv
 
 
-def commanded_velocity(error, gains, v_max_t, v_max_r):
-    """The velocity at which F* = 0 (F* = -kv (V - nu xdot_d) is linear in V)."""
-    F0 = velocity_saturated_command(error, np.zeros(6), gains, v_max_t, v_max_r)
-    return F0 / gains.kv
-
-
-def test_far_from_goal_the_speed_is_v_max_toward_the_goal():
+def test_far_from_the_goal_the_catch_up_speed_is_bounded():
+    gains = dataclasses.replace(GAINS, catch_up_translation=0.2, catch_up_rotation=0.5)
     error = np.array([0.3, -0.4, 0.0, 0.0, 1.0, 1.0])  # |e_p| = 0.5, |e_r| = 1.41
-    v_t, v_r = 0.2, 0.5
-    V = commanded_velocity(error, GAINS, v_t, v_r)
-    assert np.linalg.norm(V[:3]) == pytest.approx(v_t)
-    assert np.linalg.norm(V[3:]) == pytest.approx(v_r)
-    np.testing.assert_allclose(V[:3], v_t * error[:3] / 0.5)
-    np.testing.assert_allclose(V[3:], v_r * error[3:] / np.sqrt(2))
+    V = commanded_velocity(error, np.zeros(6), gains)
+    np.testing.assert_allclose(V[:3], 0.2 * error[:3] / 0.5)
+    np.testing.assert_allclose(V[3:], 0.5 * error[3:] / np.sqrt(2))
     # And F* vanishes at that velocity.
     np.testing.assert_allclose(
-        velocity_saturated_command(error, V, GAINS, v_t, v_r), 0, atol=1e-12
+        normal_task_command(error, V, np.zeros(6), np.zeros(6), gains), 0, atol=1e-12
     )
-
-
-def test_close_to_goal_it_is_the_unsaturated_pd_law():
-    # (kp / kv) |e| = 5 * 0.01 = 0.05 < 0.2 and 5 * 0.02 = 0.1 < 0.5.
-    error = np.array([0.0, 0.01, 0.0, 0.02, 0.0, 0.0])
-    V = np.array([0.1, -0.2, 0.3, -0.4, 0.5, -0.6])
-    np.testing.assert_allclose(
-        velocity_saturated_command(error, V, GAINS, 0.2, 0.5),
-        GAINS.kp * error - GAINS.kv * V,
-        atol=1e-12,
-    )
+    # The plain PD law would ask for kp |e| = 50 m/s^2; this asks for kv V_c.
+    F = normal_task_command(error, np.zeros(6), np.zeros(6), np.zeros(6), gains)
+    assert np.linalg.norm(F[:3]) == pytest.approx(20 * 0.2)
 
 
 def test_blocks_saturate_independently():
     error = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.01])
-    V = np.zeros(6)
-    F = velocity_saturated_command(error, V, GAINS, 0.2, 0.5)
-    np.testing.assert_allclose(F[:3], [20 * 0.2, 0, 0])  # saturated: kv V_max
+    F = normal_task_command(error, np.zeros(6), np.zeros(6), np.zeros(6), GAINS)
+    V_c = GAINS.catch_up_translation
+    np.testing.assert_allclose(F[:3], [20 * V_c, 0, 0])  # saturated: kv V_c
     np.testing.assert_allclose(F[3:], [0, 0, 50 * 0.01])  # PD: kp e
 
 
-def test_zero_error_and_zero_limit_damp_the_velocity():
+def test_normal_command_is_continuous_in_the_error():
+    # Across the saturation edge |e| = V_c kv / kp the law is continuous.
+    direction = np.array([0.6, 0.0, -0.8, 0.0, 0.0, 0.0])
+    edge = GAINS.catch_up_translation * 20 / 100
+    V = np.array([0.05, 0.0, 0.0, 0.1, 0.0, 0.0])
+    values = [
+        normal_task_command(x * direction, V, np.zeros(6), np.zeros(6), GAINS)
+        for x in np.linspace(edge - 1e-3, edge + 1e-3, 201)
+    ]
+    steps = np.linalg.norm(np.diff(values, axis=0), axis=1)
+    # Lipschitz with constant kp in e (steps of 1e-5).
+    assert steps.max() <= 100 * 1e-5 * (1 + 1e-9)
+
+
+def test_zero_error_damps_the_velocity():
     V = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
-    for error, v_max in ((np.zeros(6), 0.2), (np.ones(6), 0.0)):
-        F = velocity_saturated_command(error, V, GAINS, v_max, v_max)
-        assert np.all(np.isfinite(F))
-        np.testing.assert_allclose(F, -GAINS.kv * V, atol=1e-15)
+    F = normal_task_command(np.zeros(6), V, np.zeros(6), np.zeros(6), GAINS)
+    assert np.all(np.isfinite(F))
+    np.testing.assert_allclose(F, -GAINS.kv * V, atol=1e-15)
 
 
-@pytest.mark.parametrize("name", ["v_max_translation", "v_max_rotation"])
-@pytest.mark.parametrize("value", [-0.1, float("nan")])
-def test_bad_speed_limit_raises(name, value):
-    limits = {"v_max_translation": 0.2, "v_max_rotation": 0.5, name: value}
-    with pytest.raises(ValueError, match=name):
-        velocity_saturated_command(np.ones(6), np.zeros(6), GAINS, **limits)
+def test_normal_command_feeds_the_goal_velocity_forward():
+    """With V_d the law is ``kp e + kv (V_d - V)`` below the bound (no steady
+    lag behind a moving goal) and still adds only V_c above it: the goal's
+    own velocity is not saturated."""
+    gains = TaskGains()
+    V_d = np.array([0.5, 0.0, 0.0, 0.0, 0.02, 0.0])  # faster than V_c = 0.2
+    F = normal_task_command(np.zeros(6), np.zeros(6), V_d, np.zeros(6), gains)
+    np.testing.assert_allclose(F, gains.kv * V_d)
+    e_far = np.array([0.0, 1.0, 0, 0, 0, 0])
+    xdot = commanded_velocity(e_far, V_d, gains)
+    catch_up = np.array([0.0, gains.catch_up_translation, 0.0])
+    np.testing.assert_allclose(xdot[:3], V_d[:3] + catch_up)
 
 
 # ---------------------------------------------------------------- eq. (20)
@@ -264,8 +279,10 @@ def robot_quantities():
     return compute_robot_quantities(plant, context, info.task_frame)
 
 
-def fixed_task_control(rq, X_WD, V_WD, A_WD, gains=GAINS):
-    dut = TaskControl(gains)
+def fixed_task_command(rq, X_WD, V_WD, A_WD, gains=GAINS):
+    """A TaskCommand with fixed inputs and no classification (as in the
+    baselines: no exit transitions)."""
+    dut = TaskCommand(gains)
     context = dut.CreateDefaultContext()
     dut.get_input_port_robot_quantities().FixValue(context, rq)
     dut.get_input_port_desired_pose().FixValue(context, X_WD)
@@ -275,7 +292,7 @@ def fixed_task_control(rq, X_WD, V_WD, A_WD, gains=GAINS):
 
 
 def test_system_ports_and_feedthrough():
-    dut = TaskControl()
+    dut = TaskCommand()
     assert dut.gains == TaskGains()
     names = [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())]
     assert names == [
@@ -283,34 +300,53 @@ def test_system_ports_and_feedthrough():
         "desired_pose",
         "desired_velocity",
         "desired_acceleration",
+        "classification",
     ]
     assert dut.get_input_port_desired_velocity().size() == 6
     assert dut.get_input_port_desired_acceleration().size() == 6
-    assert dut.get_output_port_task_command().size() == 6
-    assert dut.get_output_port_task_command().get_name() == "task_command"
-    assert dut.num_output_ports() == 1
-    for i in range(4):
-        assert dut.HasDirectFeedthrough(i, 0)
+    outputs = [dut.get_output_port(i) for i in range(dut.num_output_ports())]
+    assert [o.get_name() for o in outputs] == [
+        "task_command",
+        "exit_task_command",
+        "exit_count",
+    ]
+    assert [o.size() for o in outputs] == [6, 6, 1]
+    for i in range(dut.num_input_ports()):
+        for o in range(dut.num_output_ports()):
+            assert dut.HasDirectFeedthrough(i, o)
 
 
-def test_system_output_is_the_pd_command(robot_quantities):
+@pytest.mark.parametrize("period", [0.0, -1e-3, float("nan")])
+def test_system_refuses_a_bad_control_period(period):
+    with pytest.raises(ValueError, match="control_period"):
+        TaskCommand(control_period=period)
+
+
+def test_system_output_is_the_normal_command(robot_quantities):
     rq = robot_quantities
     X_WD = RigidTransform(rotation([0.1, -0.2, 0.3]), [0.4, 0.1, 0.6])
     V_WD = np.array([0.05, 0.0, -0.05, 0.1, 0.0, 0.2])
     A_WD = np.array([0.5, -0.5, 0.0, 1.0, 0.0, -1.0])
-    dut, context = fixed_task_control(rq, X_WD, V_WD, A_WD)
-    np.testing.assert_allclose(
-        dut.get_output_port_task_command().Eval(context),
-        pd_task_command(rq.X_WT, rq.V_WT, X_WD, V_WD, A_WD, GAINS),
-        rtol=1e-14,
+    dut, context = fixed_task_command(rq, X_WD, V_WD, A_WD)
+    expected = normal_task_command(
+        pose_error(rq.X_WT, X_WD), rq.V_WT, V_WD, A_WD, GAINS
     )
+    np.testing.assert_allclose(
+        dut.get_output_port_task_command().Eval(context), expected, rtol=1e-14
+    )
+    # Without a classification there are no exits: the same command.
+    np.testing.assert_array_equal(
+        dut.get_output_port_exit_task_command().Eval(context),
+        dut.get_output_port_task_command().Eval(context),
+    )
+    assert dut.get_output_port_exit_count().Eval(context)[0] == 0
 
 
 def test_system_at_the_desired_pose_is_feedforward_plus_damping(robot_quantities):
     # Independent of pose_error: e = 0 when X_WD = X_WT.
     rq = robot_quantities
     A_WD = np.arange(6.0)
-    dut, context = fixed_task_control(rq, rq.X_WT, np.zeros(6), A_WD)
+    dut, context = fixed_task_command(rq, rq.X_WT, np.zeros(6), A_WD)
     np.testing.assert_allclose(
         dut.get_output_port_task_command().Eval(context),
         A_WD - GAINS.kv * rq.V_WT,
@@ -322,7 +358,7 @@ def test_system_at_the_desired_pose_is_feedforward_plus_damping(robot_quantities
 def test_system_refuses_non_finite_vectors_naming_the_port(robot_quantities, port):
     vectors = {"desired_velocity": np.zeros(6), "desired_acceleration": np.zeros(6)}
     vectors[port] = np.array([0, 0, np.nan, 0, 0, 0])
-    dut, context = fixed_task_control(
+    dut, context = fixed_task_command(
         robot_quantities,
         RigidTransform(),
         vectors["desired_velocity"],
@@ -342,41 +378,23 @@ def test_system_refuses_non_finite_vectors_naming_the_port(robot_quantities, por
     ],
 )
 def test_system_refuses_a_bad_desired_pose(robot_quantities, X_WD):
-    dut, context = fixed_task_control(robot_quantities, X_WD, np.zeros(6), np.zeros(6))
+    dut, context = fixed_task_command(robot_quantities, X_WD, np.zeros(6), np.zeros(6))
     with pytest.raises(ValueError, match="desired_pose"):
         dut.get_output_port_task_command().Eval(context)
 
 
 def test_system_refuses_a_robot_quantities_port_of_another_type():
-    dut, context = fixed_task_control(
+    dut, context = fixed_task_command(
         object(), RigidTransform(), np.zeros(6), np.zeros(6)
     )
     with pytest.raises(ValueError, match="robot_quantities"):
         dut.get_output_port_task_command().Eval(context)
 
 
-def test_within_tolerance_includes_the_boundary():
-    params = ExitTransitionParams(tolerance_translation=0.5, tolerance_rotation=0.25)
-    assert within_tolerance([0.3, 0.4, 0, 0, 0, 0.25], params)
-    assert not within_tolerance([0.3, 0.41, 0, 0, 0, 0], params)
-    assert not within_tolerance([0, 0, 0, 0.26, 0, 0], params)
-
-
-def test_saturated_law_feeds_the_goal_velocity_forward():
-    """With V_d, the saturated law is ``kp e + kv (V_d - xdot)`` below the limit
-    (no steady lag behind a moving goal) and still tracks at V_max above it."""
-    gains = TaskGains()
-    V_d = np.array([0.05, 0.0, 0.0, 0.0, 0.02, 0.0])
-    e = np.zeros(6)
-    V = np.zeros(6)
-    F = velocity_saturated_command(e, V, gains, 1.0, 1.0, V_WD=V_d)
-    np.testing.assert_allclose(F, gains.kv * V_d)
-    # Far beyond the limit: the commanded velocity has magnitude V_max.
-    e_far = np.array([1.0, 0, 0, 0, 0, 0])
-    F = velocity_saturated_command(e_far, V, gains, 0.1, 0.1, V_WD=V_d)
-    xdot_cmd = F[:3] / gains.kv_translation  # F* = kv nu xdot_d at xdot = 0
-    np.testing.assert_allclose(np.linalg.norm(xdot_cmd), 0.1)
-    np.testing.assert_allclose(
-        velocity_saturated_command(e_far, V, gains, 0.1, 0.1, V_WD=None),
-        velocity_saturated_command(e_far, V, gains, 0.1, 0.1, V_WD=np.zeros(6)),
+def test_system_refuses_a_classification_of_another_type(robot_quantities):
+    dut, context = fixed_task_command(
+        robot_quantities, RigidTransform(), np.zeros(6), np.zeros(6)
     )
+    dut.get_input_port_classification().FixValue(context, object())
+    with pytest.raises(ValueError, match="classification"):
+        dut.get_output_port_task_command().Eval(context)

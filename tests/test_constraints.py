@@ -1,0 +1,423 @@
+"""``core.constraints``: the joint-limit constraint tasks and their QPs.
+
+Oracles: the braking curve's closed-form limits and finite differences (C1
+at the stop point), ``scipy.optimize.minimize`` (SLSQP) on random strictly
+convex QPs, the KKT conditions, and a simulated double integrator driven
+by a command twice too fast (the velocity bound and the position limits
+must hold whatever the command).
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from robot_cases import robot_plant
+from scipy.optimize import minimize, nnls
+
+from singularity_osc.core.constraints import (
+    JointLimitParams,
+    box_qp,
+    braking_speed_cap,
+    constrained_acceleration,
+    dual_qp,
+    joint_acceleration_bounds,
+    task_metric,
+)
+from singularity_osc.core.robot_quantities import compute_robot_quantities
+
+# SLSQP (the oracle) clips its own trial steps to the bounds and says so.
+pytestmark = pytest.mark.filterwarnings(
+    "ignore:Values in x were outside bounds:RuntimeWarning"
+)
+PARAMS = JointLimitParams()
+A_B, T_B = PARAMS.braking_acceleration, PARAMS.braking_time
+
+
+def panda():
+    return robot_plant("panda")[1]
+
+
+# ------------------------------------------------------------ braking curve
+
+
+def test_braking_cap_is_d_over_t_for_small_d():
+    for d in (1e-8, 1e-6, 1e-4):
+        v = float(braking_speed_cap(d, A_B, T_B))
+        # v = c (sqrt(1 + 2 d / (c T)) - 1) = d / T - d^2 / (2 c T^2) + ...
+        # (c = a_b T_b): relative error d / (2 a_b T_b^2) = 2.5 d here.
+        assert v == pytest.approx(d / T_B, rel=3 * d / (2 * A_B * T_B**2) + 1e-12)
+        assert v <= d / T_B
+
+
+def test_braking_cap_is_the_braking_curve_for_large_d():
+    for d in (1.0, 10.0, 1e4):
+        v = float(braking_speed_cap(d, A_B, T_B))
+        braking = math.sqrt(2 * A_B * d)
+        # Below the braking curve (a joint at v_cap stops within d at a_b),
+        # by at most a_b T_b.
+        assert braking - A_B * T_B <= v <= braking
+    assert float(braking_speed_cap(1e8, A_B, T_B)) / math.sqrt(2 * A_B * 1e8) == (
+        pytest.approx(1.0, abs=1e-4)
+    )
+
+
+def test_braking_cap_is_c1_at_the_stop_point_and_pushes_back_beyond_it():
+    h = 1e-7
+    v = braking_speed_cap(np.array([-2 * h, -h, 0.0, h, 2 * h]), A_B, T_B)
+    assert v[2] == 0.0
+    left = (v[2] - v[1]) / h, (v[1] - v[0]) / h
+    right = (v[3] - v[2]) / h, (v[4] - v[3]) / h
+    # Both one-sided slopes are 1 / T_b (continuous derivative).
+    for slope in (*left, *right):
+        assert slope == pytest.approx(1 / T_B, rel=1e-5)
+    # Past the stop point (d < 0) the cap is negative: move back at d / T_b.
+    assert float(braking_speed_cap(-0.01, A_B, T_B)) == pytest.approx(-0.01 / T_B)
+    # Monotone increasing in d.
+    d = np.linspace(-0.1, 3.0, 3001)
+    assert np.all(np.diff(braking_speed_cap(d, A_B, T_B)) > 0)
+
+
+# ------------------------------------------------------------ the QPs
+
+
+def random_spd(n, rng):
+    B = rng.standard_normal((n, n))
+    return B @ B.T + 0.1 * np.eye(n)
+
+
+def reference(G, x0, constraints, bounds=None, start=None):
+    """SLSQP, tight tolerances. Status 8 ("positive directional derivative
+    for linesearch") is SLSQP saying it cannot improve any more at 1e-14; on
+    these problems its point is then optimal to ~1e-10 in the objective, so
+    it is accepted (and the KKT certificate below checks ours anyway)."""
+    result = minimize(
+        lambda x: (x - x0) @ G @ (x - x0),
+        x0 if start is None else start,
+        jac=lambda x: 2 * G @ (x - x0),
+        bounds=bounds,
+        constraints=constraints,
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 500},
+    )
+    assert result.status in (0, 8), result.message
+    return result.x
+
+
+def assert_kkt(G, x0, C, b, x, scale):
+    """A certificate of optimality, independent of any solver: x is feasible
+    and 2 G (x - x0) = C_a^T lambda with lambda >= 0 on the constraints met
+    with equality (nonnegative least squares)."""
+    slack = C @ x - b
+    assert np.all(slack >= -1e-9 * scale)
+    tight = slack <= 1e-7 * scale
+    g = 2 * G @ (x - x0)
+    if not tight.any():
+        np.testing.assert_allclose(g, 0.0, atol=1e-8 * scale)
+        return
+    _, residual = nnls(C[tight].T, g)
+    assert residual <= 1e-7 * scale * (1 + np.linalg.norm(g))
+
+
+def test_box_qp_matches_scipy_on_random_problems():
+    rng = np.random.default_rng(1)
+    active_seen = 0
+    for _ in range(200):
+        n = int(rng.integers(2, 8))
+        G = random_spd(n, rng)
+        x0 = 3 * rng.standard_normal(n)
+        lo = -rng.uniform(0.2, 3.0, n)
+        hi = rng.uniform(0.2, 3.0, n)
+        x, active = box_qp(G, x0, lo, hi)
+        expected = reference(G, x0, (), bounds=list(zip(lo, hi, strict=True)))
+        scale = 1 + np.abs(expected).max()
+        np.testing.assert_allclose(x, expected, atol=1e-5 * scale)
+        # Feasible, and the active flags are the bounds it sits at.
+        assert np.all(x >= lo - 1e-12) and np.all(x <= hi + 1e-12)
+        np.testing.assert_array_equal(x[active < 0], lo[active < 0])
+        np.testing.assert_array_equal(x[active > 0], hi[active > 0])
+        # KKT: the gradient pushes out of the box at the active bounds and
+        # vanishes on the free joints.
+        g = G @ (x - x0)
+        free = active == 0
+        np.testing.assert_allclose(g[free], 0.0, atol=1e-9 * (1 + np.abs(g).max()))
+        assert np.all(g[active > 0] <= 1e-9) and np.all(g[active < 0] >= -1e-9)
+        active_seen += int(np.count_nonzero(active))
+    assert active_seen > 200  # the bounds bind: not a vacuous test
+
+
+def test_box_qp_returns_x0_inside_the_box():
+    G = random_spd(4, np.random.default_rng(2))
+    x0 = np.array([0.1, -0.2, 0.3, 0.0])
+    x, active = box_qp(G, x0, -np.ones(4), np.ones(4))
+    np.testing.assert_array_equal(x, x0)
+    assert not active.any()
+
+
+def test_dual_qp_matches_scipy_on_random_problems():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n = int(rng.integers(2, 8))
+        m = int(rng.integers(1, 2 * n + 1))
+        G = random_spd(n, rng)
+        x0 = 3 * rng.standard_normal(n)
+        C = rng.standard_normal((m, n))
+        # Feasible by construction: x_f satisfies C x_f >= b with slack.
+        x_f = rng.standard_normal(n)
+        b = C @ x_f - rng.uniform(0.0, 1.0, m)
+        x, active, feasible = dual_qp(G, x0, C, b)
+        assert feasible
+        rows = {"type": "ineq", "fun": lambda x, C=C, b=b: C @ x - b,
+                "jac": lambda x, C=C: C}  # fmt: skip
+        expected = reference(G, x0, [rows], start=x_f)
+        scale = 1 + np.abs(expected).max()
+        np.testing.assert_allclose(x, expected, atol=1e-5 * scale)
+        assert_kkt(G, x0, C, b, x, scale)
+        assert np.all(C @ x - b >= -1e-9 * (1 + np.abs(b).max()))
+        # The active set holds the constraints met with equality.
+        np.testing.assert_allclose(C[active] @ x, b[active], atol=1e-9 * scale)
+
+
+def test_dual_qp_agrees_with_box_qp_on_boxes():
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        n = 7
+        G = random_spd(n, rng)
+        x0 = 5 * rng.standard_normal(n)
+        lo, hi = -rng.uniform(0.5, 3, n), rng.uniform(0.5, 3, n)
+        x, _ = box_qp(G, x0, lo, hi)
+        C = np.vstack([np.eye(n), -np.eye(n)])
+        y, _, feasible = dual_qp(G, x0, C, np.concatenate([lo, -hi]))
+        assert feasible
+        np.testing.assert_allclose(x, y, atol=1e-8 * (1 + np.abs(x).max()))
+
+
+def test_dual_qp_reports_infeasible_constraints():
+    G = np.eye(2)
+    # x_1 >= 1 and x_1 <= 0.
+    C = np.array([[1.0, 0.0], [-1.0, 0.0]])
+    _, _, feasible = dual_qp(G, np.zeros(2), C, np.array([1.0, 0.0]))
+    assert not feasible
+    # Random: c^T x >= 1 and -c^T x >= 0, among feasible others.
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        n = int(rng.integers(2, 8))
+        c = rng.standard_normal(n)
+        others = rng.standard_normal((3, n))
+        C = np.vstack([others, c, -c])
+        b = np.concatenate([others @ rng.standard_normal(n) - 1.0, [1.0, 0.0]])
+        _, _, feasible = dual_qp(random_spd(n, rng), rng.standard_normal(n), C, b)
+        assert not feasible
+
+
+# ------------------------------------------------------------ the layer
+
+
+def metric_here(J, A, params):
+    """M = J^T W J + eps A + eps_tau A^T A, W = diag(1, 1, 1, w_r, w_r, w_r)."""
+    W = np.diag([1.0, 1.0, 1.0] + [params.task_weight_rotation] * 3)
+    return (
+        J.T @ W @ J + params.regularization * A + params.torque_regularization * A.T @ A
+    )
+
+
+@pytest.fixture(scope="module")
+def panda_ready():
+    plant, info, context = robot_plant("panda")
+    plant.SetPositions(context, info.nominal_q)
+    plant.SetVelocities(context, np.zeros(info.num_joints))
+    return compute_robot_quantities(plant, context, info.task_frame)
+
+
+def test_task_metric_is_the_documented_form(panda_ready):
+    rq = panda_ready
+    M = task_metric(rq.J, rq.A, PARAMS)
+    np.testing.assert_allclose(M, metric_here(rq.J, rq.A, PARAMS), atol=1e-12)
+    assert np.linalg.eigvalsh(M).min() > 0
+
+
+def test_a_command_inside_the_bounds_passes_unchanged(panda_ready):
+    rq, info = panda_ready, panda()
+    q, qd = rq.q, 0.3 * np.ones(7)
+    bounds = joint_acceleration_bounds(
+        q, qd, info.q_lower, info.q_upper, info.v_limit, PARAMS
+    )
+    qdd_0 = 0.5 * (bounds.lo + bounds.hi) + 0.1 * (bounds.hi - bounds.lo) * np.sin(
+        np.arange(7)
+    )
+    result = constrained_acceleration(
+        qdd_0, q, qd, rq.J, rq.A, info.q_lower, info.q_upper, info.v_limit, PARAMS
+    )
+    np.testing.assert_array_equal(result.qdd, qdd_0)
+    assert not result.active.any() and not result.position_active.any()
+    assert result.feasible
+
+
+def test_velocity_bounds_are_the_first_order_approach_of_v_safe():
+    info = panda()
+    q = 0.5 * (info.q_lower + info.q_upper)  # far from the position limits
+    qd = np.linspace(-1.0, 1.5, 7)
+    b = joint_acceleration_bounds(
+        q, qd, info.q_lower, info.q_upper, info.v_limit, PARAMS
+    )
+    k, v_safe = PARAMS.velocity_gain, PARAMS.velocity_fraction * info.v_limit
+    np.testing.assert_allclose(b.hi, k * (v_safe - qd))
+    np.testing.assert_allclose(b.lo, -k * (v_safe + qd))
+    assert not b.position_binding_hi.any() and not b.position_binding_lo.any()
+
+
+def test_a_joint_moving_toward_its_position_limit_gets_a_braking_bound(panda_ready):
+    rq, info = panda_ready, panda()
+    q = rq.q.copy()
+    q[3] = info.q_upper[3] - 0.15  # Panda q4: 0.1 rad before the stop point
+    qd = np.zeros(7)
+    qd[3] = 1.5  # toward the upper limit
+    b = joint_acceleration_bounds(
+        q, qd, info.q_lower, info.q_upper, info.v_limit, PARAMS
+    )
+    # The cap written out: the distance to the stop point, the curve of the
+    # module doc (v_cap = c (sqrt(1 + 2 d / (c T_b)) - 1), c = a_b T_b).
+    d = (info.q_upper[3] - PARAMS.position_margin) - q[3]
+    c = A_B * T_B
+    v_cap = c * (math.sqrt(1 + 2 * d / (c * T_B)) - 1)
+    assert v_cap < qd[3]  # too fast for the distance left
+    assert b.hi[3] == pytest.approx(PARAMS.velocity_gain * (v_cap - qd[3]))
+    assert b.hi[3] < 0  # it must brake
+    assert (
+        b.position_binding_hi[3] and not b.position_binding_hi[[0, 1, 2, 4, 5, 6]].any()
+    )
+    # A task pulling the joint on toward the limit is held at the bound.
+    qdd_0 = np.zeros(7)
+    qdd_0[3] = 30.0
+    result = constrained_acceleration(
+        qdd_0, q, qd, rq.J, rq.A, info.q_lower, info.q_upper, info.v_limit, PARAMS
+    )
+    assert result.active[3] == 1 and result.position_active[3]
+    assert result.qdd[3] == pytest.approx(b.hi[3])
+    # The rest is the QP's minimal change in the metric (SLSQP on the box).
+    M = metric_here(rq.J, rq.A, PARAMS)
+    expected = reference(M, qdd_0, (), bounds=list(zip(b.lo, b.hi, strict=True)))
+    np.testing.assert_allclose(
+        result.qdd, expected, atol=1e-5 * (1 + np.abs(expected).max())
+    )
+
+
+def simulate(qdd_command, q0, info, A, J, seconds, dt=1e-3, params=PARAMS, **extra):
+    """The discrete double integrator q' = q + v dt, v' = v + qdd dt with qdd
+    the constrained value of ``qdd_command(q, v)``."""
+    q, v = np.array(q0, dtype=float), np.zeros(len(q0))
+    qs, vs = [q], [v]
+    for _ in range(round(seconds / dt)):
+        qdd_0 = qdd_command(q, v)
+        r = constrained_acceleration(
+            qdd_0, q, v, J, A, info.q_lower, info.q_upper, info.v_limit, params, **extra
+        )
+        q, v = q + v * dt, v + r.qdd * dt
+        qs.append(q)
+        vs.append(v)
+    return np.array(qs), np.array(vs)
+
+
+@pytest.mark.parametrize("model", ["identity", "panda_ready"])
+def test_the_velocity_bound_holds_for_a_command_twice_too_fast(model, panda_ready):
+    """A servo to twice each joint's velocity limit (alternating signs), for
+    3 s: no joint ever exceeds its limit (the bound gives v_safe = 0.9 of
+    it), and none passes a position limit, though the command drives every
+    joint into one within 1.5 s."""
+    info = panda()
+    if model == "identity":
+        A, J = np.eye(7), np.eye(6, 7)
+    else:
+        A, J = panda_ready.A, panda_ready.J
+    sign = np.array([1.0, -1.0, 1.0, 1.0, -1.0, 1.0, -1.0])
+
+    def twice_too_fast(q, v):
+        return 40.0 * (2.0 * sign * info.v_limit - v)
+
+    qs, vs = simulate(twice_too_fast, info.nominal_q, info, A, J, 3.0)
+    peak = np.abs(vs).max(axis=0)
+    assert np.all(peak <= info.v_limit)
+    assert np.all(peak <= PARAMS.velocity_fraction * info.v_limit * (1 + 1e-9))
+    # It did run at the bound (joint 2 brakes before it gets there: 0.93 rad
+    # to its stop point, less than v_safe^2 / (2 a_b) = 0.96 rad).
+    assert np.count_nonzero(peak > 0.85 * info.v_limit) >= 6
+    assert np.all(qs >= info.q_lower) and np.all(qs <= info.q_upper)
+    # It ends parked before the stop points of the limits it was driven to.
+    stop = (
+        np.where(sign > 0, info.q_upper, info.q_lower) - sign * PARAMS.position_margin
+    )
+    np.testing.assert_allclose(qs[-1], stop, atol=0.02)
+    # Without the layer the same command would pass the limits.
+    unconstrained = info.nominal_q + 3.0 * 2.0 * sign * info.v_limit
+    assert np.any(unconstrained > info.q_upper) and np.any(unconstrained < info.q_lower)
+
+
+def test_the_layer_keeps_a_joint_off_its_limit_when_the_task_pulls_it_there(
+    panda_ready,
+):
+    """The task pulls Panda joint 4 into its upper limit (-0.07 rad) at
+    50 rad/s^2 from rest: it arrives without passing the stop point by more
+    than the approach's overshoot, and never reaches the limit."""
+    info = panda()
+
+    def pull(q, v):
+        qdd = -5.0 * v
+        qdd[3] = 50.0
+        return qdd
+
+    q0 = info.nominal_q.copy()
+    qs, vs = simulate(pull, q0, info, panda_ready.A, panda_ready.J, 3.0)
+    assert qs[:, 3].max() < info.q_upper[3] - 0.5 * PARAMS.position_margin
+    assert qs[-1, 3] == pytest.approx(
+        info.q_upper[3] - PARAMS.position_margin, abs=5e-3
+    )
+    assert np.all(np.abs(vs) <= info.v_limit)
+
+
+def test_torque_limits_join_the_qp(panda_ready):
+    rq, info = panda_ready, panda()
+    # Lowered torque limits (a third of the Panda's), so that a command
+    # inside the velocity bounds asks for more torque than allowed.
+    tau_limit = info.torque_limit / 3
+    bias = rq.b + rq.g
+    qdd_0 = np.array([30.0, -30.0, 30.0, 30.0, -30.0, 30.0, 30.0])
+    b = joint_acceleration_bounds(
+        rq.q, rq.v, info.q_lower, info.q_upper, info.v_limit, PARAMS
+    )
+    assert np.all(qdd_0 >= b.lo) and np.all(qdd_0 <= b.hi)
+    assert np.any(np.abs(rq.A @ qdd_0 + bias) > tau_limit)  # too much torque
+    result = constrained_acceleration(
+        qdd_0, rq.q, rq.v, rq.J, rq.A, info.q_lower, info.q_upper, info.v_limit,
+        PARAMS, bias=bias, torque_limit=tau_limit,
+    )  # fmt: skip
+    assert result.feasible and result.torque_active.any()
+    tau = rq.A @ result.qdd + bias
+    assert np.all(np.abs(tau) <= tau_limit * (1 + 1e-9))
+    lo, hi = result.bounds.lo, result.bounds.hi
+    assert np.all(result.qdd >= lo - 1e-9) and np.all(result.qdd <= hi + 1e-9)
+    # The QP's optimum (SLSQP with the torque rows as inequalities).
+    M = metric_here(rq.J, rq.A, PARAMS)
+    rows = [
+        {"type": "ineq", "fun": lambda x: tau_limit - (rq.A @ x + bias)},
+        {"type": "ineq", "fun": lambda x: tau_limit + (rq.A @ x + bias)},
+    ]
+    expected = reference(
+        M, qdd_0, rows, bounds=list(zip(lo, hi, strict=True)), start=np.zeros(7)
+    )
+    np.testing.assert_allclose(
+        result.qdd, expected, atol=1e-5 * (1 + np.abs(expected).max())
+    )
+
+
+@pytest.mark.parametrize(
+    "field", [f.name for f in dataclasses.fields(JointLimitParams)]
+)
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
+def test_joint_limit_params_refuse_non_positive_values(field, bad):
+    with pytest.raises(ValueError, match=field):
+        JointLimitParams(**{field: bad})
+
+
+def test_velocity_fraction_must_be_at_most_1():
+    with pytest.raises(ValueError, match="velocity_fraction"):
+        JointLimitParams(velocity_fraction=1.1)

@@ -61,13 +61,13 @@ def test_every_layer_is_a_folder_of_the_package():
     assert folders - set(ALLOWED) <= {"tests", "notebooks", "build"}
 
 
-def test_systems_use_models_only_where_documented():
-    # OscTorque reads the torque limits of a RobotInfo (its docstring says
-    # so); the other systems take arrays, plants and frames.
+def test_systems_do_not_use_models():
+    # Every system takes arrays, plants and frames (the torque, velocity and
+    # position limits reach JointLimits and TorqueRateLimiter as arrays;
+    # OscTorque no longer reads a RobotInfo).
     users = {
         p.name
         for p in modules("systems")
         if any(t == "models" for t, _ in imported_layers(p))
     }
-    assert users == {"osc_torque.py"}
-    assert "RobotInfo" in (ROOT / "systems" / "osc_torque.py").read_text()
+    assert users == set()

@@ -93,6 +93,15 @@ def test_dynamics_signs_and_inertia_identities(robot):
         plant.CalcForceElementsContribution(context, forces)
         tau_id = plant.CalcInverseDynamics(context, vdot, forces)
         np.testing.assert_allclose(rq.A @ vdot + rq.b + rq.g, tau_id, atol=1e-9)
+        # The neighbourhood test's eigenvalues of Lambda^-1 (ascending,
+        # clipped at 0), against eigvalsh of J A^-1 J^T from J and A alone.
+        eig = np.linalg.eigvalsh(rq.J @ np.linalg.solve(rq.A, rq.J.T))
+        np.testing.assert_allclose(
+            rq.eigenvalues, np.maximum(eig, 0), rtol=1e-9, atol=1e-14
+        )
+        assert np.all(np.diff(rq.eigenvalues) >= 0) and rq.eigenvalues.min() >= 0
+        # Never above the Rayleigh quotients lambda_dir (a diagnostic now).
+        assert rq.eigenvalues[0] <= rq.lambda_dir.min() * (1 + 1e-9)
         # lambda_i = u_i^T Lambda^-1 u_i (reading notes, section 1).
         u_form = np.einsum("ai,ab,bi->i", rq.U, rq.Lambda_inv, rq.U)
         np.testing.assert_allclose(rq.lambda_dir, u_form, rtol=1e-9, atol=1e-14)

@@ -4,21 +4,23 @@ shares, the Type 1 share, and what a tick remembers.
 Oracles: the shares' formulas written out here from the singular values
 (eq. 17's w_beta on the documented bands), the eigenvalues of ``J A^-1
 J^T`` by ``eigvalsh``, the weight schedules of ``core.strategy_weights``
-re-derived here, and a pack / unpack round trip field by field.
+re-derived here; the memory a tick leaves for the next (immutable, so that
+Drake's copies of abstract state are the object itself).
 """
 
+import copy
 import dataclasses
 import math
 
 import numpy as np
 import pytest
+from pydrake.common.value import AbstractValue
 from robot_cases import robot_plant
 
 from singularity_osc.core.classification import ClassifierParams, classify_quantities
 from singularity_osc.core.classification_blend import (
     CORNERS,
     ClassifierMemory,
-    MemoryLayout,
     classify_tick,
     corner_directions,
     corner_params,
@@ -352,64 +354,44 @@ def test_a_second_tick_continues_from_the_memory(case):
 # ------------------------------------------------------------ memory
 
 
-FIELDS = ("slot", "kind", "sigma", "lam", "d_s", "degenerate", "at_zero", "lam_dir")
-
-
-def assert_same_memory(a, b):
-    np.testing.assert_array_equal(a.rank_weights, b.rank_weights)  # NaN == NaN
-    assert len(a.directions) == len(b.directions) == len(CORNERS)
-    for da, db in zip(a.directions, b.directions, strict=True):
-        assert len(da) == len(db)
-        for x, y in zip(
-            sorted(da, key=lambda d: d.slot),
-            sorted(db, key=lambda d: d.slot),
-            strict=True,
-        ):
-            for f in FIELDS:
-                assert getattr(x, f) == getattr(y, f), f
-            for f in ("u", "v", "grad_sigma"):
-                np.testing.assert_array_equal(getattr(x, f), getattr(y, f))
-
-
 @pytest.mark.parametrize("case", TICK_CASES)
-def test_memory_layout_round_trip(case):
+def test_the_memory_is_each_corner_s_directions_and_the_rank_weights(case):
     name, q = TICK_CASES[case]
     rq = quantities(name, q)
     tick = classify_tick(rq, params_of(name), WP, ClassifierMemory.empty(), DT)
     memory = tick.memory()
-    layout = MemoryLayout(rq.num_joints)
-    packed = layout.pack(memory)
-    assert packed.shape == (layout.size,)
-    assert layout.size == 6 + len(CORNERS) * layout.directions.size
-    # NaN marks the ranks outside the singular set, and survives packing.
-    assert np.isnan(packed[:6]).sum() == 6 - tick.count
-    assert_same_memory(layout.unpack(packed), memory)
-    # Packing what was unpacked gives the same vector.
-    np.testing.assert_array_equal(layout.pack(layout.unpack(packed)), packed)
-    # And a tick from the unpacked memory is the tick from the memory.
-    a = classify_tick(rq, params_of(name), WP, memory, DT)
-    b = classify_tick(rq, params_of(name), WP, layout.unpack(packed), DT)
+    assert len(memory.directions) == len(CORNERS)
+    for corner, directions in zip(tick.corners, memory.directions, strict=True):
+        assert directions == corner.directions  # the same objects, by corner
+    # NaN marks the ranks outside the singular set, and is kept.
+    np.testing.assert_array_equal(memory.rank_weights, tick.rank_weights)
+    assert np.isnan(memory.rank_weights).sum() == 6 - tick.count
+    # Drake copies abstract state at every update: the memory is immutable,
+    # so a copy (copy, deepcopy, AbstractValue.Clone) is the object itself.
+    assert copy.copy(memory) is memory and copy.deepcopy(memory) is memory
+    assert AbstractValue.Make(memory).Clone().get_value() is memory
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        memory.rank_weights = np.zeros(6)  # type: ignore[misc]
+    # The next tick from the stored memory is the next tick from the tick.
+    stored = AbstractValue.Make(memory).Clone().get_value()
+    a = classify_tick(rq, params_of(name), WP, tick.memory(), DT)
+    b = classify_tick(rq, params_of(name), WP, stored, DT)
     np.testing.assert_array_equal(a.rank_weights, b.rank_weights)
     for x, y in zip(a.corners, b.corners, strict=True):
         assert x.share == y.share
         for d, e in zip(x.directions, y.directions, strict=True):
             np.testing.assert_array_equal(d.u, e.u)
+            np.testing.assert_array_equal(d.v, e.v)
 
 
-def test_the_initial_memory_is_empty():
-    layout = MemoryLayout(7)
-    memory = layout.unpack(layout.initial())
+def test_the_empty_memory_and_a_regular_tick_s_memory():
+    memory = ClassifierMemory.empty()
     assert memory.directions == ((),) * len(CORNERS)
-    assert np.all(np.isnan(memory.rank_weights))
-    assert_same_memory(memory, ClassifierMemory.empty())
-    # A memory of a missing corner (not computed: outside the neighbourhood)
-    # packs as empty.
+    assert memory.rank_weights.shape == (6,) and np.all(np.isnan(memory.rank_weights))
+    # Outside the neighbourhood only the narrow corner is computed; the
+    # others are remembered as empty.
     tick = classify_tick(
-        quantities("panda", Q_READY),
-        params_of("panda"),
-        WP,
-        ClassifierMemory.empty(),
-        DT,
+        quantities("panda", Q_READY), params_of("panda"), WP, memory, DT
     )
     assert tick.memory().directions == ((),) * len(CORNERS)
-    np.testing.assert_array_equal(layout.pack(tick.memory()), layout.initial())
+    assert np.all(np.isnan(tick.memory().rank_weights))

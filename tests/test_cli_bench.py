@@ -128,13 +128,7 @@ def test_controller_json_has_every_row_and_nothing_else():
             "controller_plain",
             "controller_damped",
             "plant_step",
-            "robot_model",
-            "singularity_classifier",
-            "task_control",
-            "exit_transition",
-            "type1_strategy",
-            "type2_strategy",
-            "osc_torque",
+            *bench_controller.SYSTEMS,
         )
     }
     for r in timed:
@@ -201,12 +195,12 @@ def test_measurement_functions_run_on_a_few_ticks():
     assert "in nbhd 100%" in run.case
     systems = bench_controller.measure_systems("puma560", q, 5, 2)
     assert set(systems.timings) == set(bench_controller.SYSTEMS)
-    # Every system runs at the double zero; the classifier at least for its
-    # update, its classification and its task split.
+    # Every system runs at the double zero; the classifier once for its
+    # classification (cached) and once for its memory update.
     for t in systems.timings.values():
         assert t.wall.shape == t.cpu.shape == (5,)
         assert np.all(t.wall > 0)
-    assert systems.calls_per_tick["singularity_classifier"] >= 3
+    assert systems.calls_per_tick["singularity_classifier"] == 2
     assert np.all(systems.controller.wall > 0)
     plant = bench_controller.measure_plant_step("puma560", q, 5, 2)
     assert plant.wall.shape == (5,) and np.all(plant.wall > 0)

@@ -1,0 +1,158 @@
+"""``JointLimits`` (the constraint layer) as a Drake system: a command inside
+every bound passes unchanged; one that would drive a joint past its velocity
+bound, toward a position limit or past a torque limit is changed to the
+constrained acceleration of ``core.constraints`` (the oracle), and the ports
+say which bound is active."""
+
+import numpy as np
+import pytest
+from robot_cases import robot_plant
+
+from singularity_osc.core.constraints import (
+    JointLimitParams,
+    constrained_acceleration,
+    joint_acceleration_bounds,
+)
+from singularity_osc.core.robot_quantities import compute_robot_quantities
+from singularity_osc.models.panda import Q_READY
+from singularity_osc.systems.joint_limits import JointLimits
+
+PARAMS = JointLimitParams()
+
+
+def quantities(q, v):
+    plant, info, context = robot_plant("panda")
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, v)
+    return compute_robot_quantities(plant, context, info.task_frame), info
+
+
+def system(info):
+    return JointLimits(
+        info.q_lower, info.q_upper, info.v_limit, info.torque_limit, PARAMS
+    )
+
+
+def evaluate(rq, info, tau):
+    dut = system(info)
+    context = dut.CreateDefaultContext()
+    dut.get_input_port_robot_quantities().FixValue(context, rq)
+    dut.get_input_port_torque_command().FixValue(context, tau)
+    return {
+        name: dut.GetOutputPort(name).Eval(context).copy()
+        for name in (
+            "torque_command",
+            "torque_saturated",
+            "joint_limit_active",
+            "position_limit_active",
+        )
+    }
+
+
+def oracle(rq, info, tau):
+    """The torque of the constrained acceleration, from the core."""
+    bias = rq.b + rq.g
+    r = constrained_acceleration(
+        np.linalg.solve(rq.A, tau - bias),
+        rq.q,
+        rq.v,
+        rq.J,
+        rq.A,
+        info.q_lower,
+        info.q_upper,
+        info.v_limit,
+        PARAMS,
+        bias=bias,
+        torque_limit=info.torque_limit,
+    )
+    return rq.A @ r.qdd + bias, r
+
+
+def test_ports_and_feedthrough():
+    _, info = quantities(np.array(Q_READY), np.zeros(7))
+    dut = system(info)
+    assert [dut.get_input_port(i).get_name() for i in range(2)] == [
+        "robot_quantities",
+        "torque_command",
+    ]
+    names = [dut.get_output_port(i).get_name() for i in range(4)]
+    assert names == [
+        "torque_command",
+        "torque_saturated",
+        "joint_limit_active",
+        "position_limit_active",
+    ]
+    assert [dut.get_output_port(i).size() for i in range(4)] == [7, 1, 7, 7]
+    for i in range(2):
+        for o in range(4):
+            assert dut.HasDirectFeedthrough(i, o)
+
+
+def test_a_command_inside_every_bound_passes_unchanged():
+    rq, info = quantities(np.array(Q_READY), np.full(7, 0.1))
+    tau = rq.g + rq.b + rq.A @ np.full(7, 0.5)  # a gentle acceleration
+    out = evaluate(rq, info, tau)
+    np.testing.assert_array_equal(out["torque_command"], tau)  # bit-equal
+    np.testing.assert_array_equal(out["joint_limit_active"], 0)
+    assert out["torque_saturated"][0] == 0
+
+
+def test_a_joint_at_its_velocity_bound_is_held_there():
+    v = np.zeros(7)
+    v[1] = 0.9 * 2.175  # joint 2 at v_safe
+    rq, info = quantities(np.array(Q_READY), v)
+    qdd = np.zeros(7)
+    qdd[1] = 20.0  # would speed it up by 0.02 rad/s per tick
+    tau = rq.g + rq.b + rq.A @ qdd
+    out = evaluate(rq, info, tau)
+    expected, _ = oracle(rq, info, tau)
+    np.testing.assert_allclose(out["torque_command"], expected, atol=1e-9)
+    assert out["joint_limit_active"][1] == 1.0
+    assert out["position_limit_active"][1] == 0.0
+    # The applied acceleration no longer speeds joint 2 up past v_safe.
+    bounds = joint_acceleration_bounds(
+        rq.q, rq.v, info.q_lower, info.q_upper, info.v_limit, PARAMS
+    )
+    qdd_out = np.linalg.solve(rq.A, out["torque_command"] - rq.b - rq.g)
+    assert qdd_out[1] <= bounds.hi[1] + 1e-9
+    assert np.all(qdd_out >= bounds.lo - 1e-9) and np.all(qdd_out <= bounds.hi + 1e-9)
+
+
+def test_a_joint_moving_toward_its_position_limit_brakes():
+    q = np.array(Q_READY)
+    q[3] = -0.0698 - 0.08  # joint 4, 30 mrad before its stop point
+    v = np.zeros(7)
+    v[3] = 1.0  # toward the upper limit
+    rq, info = quantities(q, v)
+    tau = rq.g + rq.b  # no braking asked
+    out = evaluate(rq, info, tau)
+    assert out["joint_limit_active"][3] == 1.0
+    assert out["position_limit_active"][3] == 1.0
+    qdd_out = np.linalg.solve(rq.A, out["torque_command"] - rq.b - rq.g)
+    assert qdd_out[3] < -1.0  # braking
+    expected, _ = oracle(rq, info, tau)
+    np.testing.assert_allclose(out["torque_command"], expected, atol=1e-9)
+
+
+def test_the_output_is_always_within_the_torque_limits():
+    rng = np.random.default_rng(0)
+    _, info = quantities(np.array(Q_READY), np.zeros(7))
+    for _ in range(50):
+        q = rng.uniform(info.q_lower + 0.1, info.q_upper - 0.1)
+        v = rng.uniform(-1, 1, 7) * info.v_limit
+        rq, _ = quantities(q, v)
+        tau = rng.normal(scale=200.0, size=7)
+        out = evaluate(rq, info, tau)
+        assert np.all(np.abs(out["torque_command"]) <= info.torque_limit)
+        if out["torque_saturated"][0] == 0:
+            expected, r = oracle(rq, info, tau)
+            assert r.feasible
+            np.testing.assert_allclose(out["torque_command"], expected, atol=1e-6)
+
+
+def test_bad_command_is_refused_naming_the_port():
+    rq, info = quantities(np.array(Q_READY), np.zeros(7))
+    tau = rq.g.copy()
+    tau[2] = np.nan
+    with pytest.raises(ValueError, match=r"input port 'torque_command'.*\[2\]"):
+        evaluate(rq, info, tau)

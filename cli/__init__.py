@@ -22,11 +22,12 @@ from singularity_osc.cli import (
     demo,
     inspect,
     simulate,
+    survey,
     teleop,
 )
 from singularity_osc.cli.common import CliError
 
-_COMMANDS = (inspect, demo, simulate, compare, campaign, bench, teleop)
+_COMMANDS = (inspect, demo, simulate, compare, campaign, bench, survey, teleop)
 
 
 class _Parser(argparse.ArgumentParser):

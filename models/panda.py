@@ -143,10 +143,10 @@ SPEC = RobotSpec(
     # of every joint (the controller aborts above it); Cartesian speed
     # 1.7 m/s and 2.5 rad/s (ROBOT-PARAMETERS.md section 2.2).
     drive_limits=DriveLimits(task_speed=(1.7, 2.5), torque_rate=(1000.0,) * 7),
-    # The neighbourhood threshold on the eigenvalues of Lambda^-1: among
-    # uniformly sampled postures with sigma_6 > 0.1 (`singularity-osc survey
-    # --robot panda`), 2 % have an eigenvalue <= 0.05 (0.1: 84 %); the ready
-    # posture's smallest is 0.094.
+    # The neighbourhood threshold on the eigenvalues of Lambda^-1: of the
+    # postures sampled uniformly within the joint limits with sigma_6 > 0.1,
+    # 5.5 % have an eigenvalue <= 0.05 (0.1: 84 %; `singularity-osc survey
+    # --robot panda --samples 20000`); the ready posture's smallest is 0.094.
     lambda_min=0.05,
 )
 

@@ -162,9 +162,9 @@ register_robot(
         # The neighbourhood threshold on the eigenvalues of Lambda^-1: the heavy
         # motors make the PUMA's smallest eigenvalue 0.02-0.025 at regular
         # postures (qn: 0.024), so the Panda's 0.05 would put every posture in
-        # the neighbourhood; among sampled postures with sigma_6 > 0.1
-        # (`singularity-osc survey --robot puma560`) 0.1 % have one <= 0.005
-        # (0.01: 16 %).
+        # the neighbourhood; of the sampled postures with sigma_6 > 0.1,
+        # 0.1 % have one <= 0.005 (0.01: 17 %; `singularity-osc survey
+        # --robot puma560 --samples 20000`).
         lambda_min=0.005,
     )
 )

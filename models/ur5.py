@@ -142,8 +142,9 @@ register_robot(
         # torque limit per 1 ms tick; 1.0 m/s and 2.0 rad/s of the task frame.
         drive_limits=DriveLimits(task_speed=(1.0, 2.0), torque_rate_per_limit=10.0),
         # The neighbourhood threshold on the eigenvalues of Lambda^-1: among
-        # sampled postures with sigma_6 > 0.1 (`singularity-osc survey --robot
-        # ur5`), 1.4 % have an eigenvalue <= 0.02 (0.05: 22 %).
+        # sampled postures with sigma_6 > 0.1, 1.0 % have an eigenvalue
+        # <= 0.02 (0.05: 22 %; `singularity-osc survey --robot ur5 --samples
+        # 20000`).
         lambda_min=0.02,
     )
 )

@@ -4,8 +4,9 @@ reproducibly, ``trial`` simulates and measures it with one controller
 variant (``analysis.metrics``; each trial runs with each of the campaign's
 variants, on the same task), ``sign_flips`` checks the classifier's
 verdicts under SVD sign flips, ``aggregate`` makes the campaign's table (per
-variant), ``runners`` runs the runs in local worker processes or on a Dask
-cluster (surviving dead workers), and ``journal`` keeps every finished run
+variant), ``runners`` runs the runs in local worker processes and ``dask_runner`` on
+a Dask cluster (both surviving dead workers), ``campaign_runner`` runs a
+whole campaign, and ``journal`` keeps every finished run
 on disk for ``--resume``."""
 
 from singularity_osc.analysis.campaign.aggregate import (
@@ -14,6 +15,11 @@ from singularity_osc.analysis.campaign.aggregate import (
     aggregate,
     aggregate_runs,
 )
+from singularity_osc.analysis.campaign.campaign_runner import (
+    campaign_summary,
+    run_campaign,
+)
+from singularity_osc.analysis.campaign.dask_runner import run_dask
 from singularity_osc.analysis.campaign.journal import (
     CampaignIdentity,
     JournalError,
@@ -27,9 +33,6 @@ from singularity_osc.analysis.campaign.runners import (
     SUMMARY_RUN_KEYS,
     CampaignError,
     CampaignInterrupted,
-    campaign_summary,
-    run_campaign,
-    run_dask,
     run_local,
 )
 from singularity_osc.analysis.campaign.sampling import (

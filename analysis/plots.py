@@ -13,6 +13,7 @@ CURVE_LABELS = {
     "paper": "with strategy",
     "plain": "without strategy",
     "damped": "damped (eigenvalue floor)",
+    "jparse": "J-PARSE",
 }
 
 

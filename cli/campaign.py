@@ -4,7 +4,7 @@ Each trial starts the arm at rest at a random posture (30 % exactly
 singular) and moves it to a random goal pose (40 % unreachable) inside the
 robot's Cartesian speed limits in 1 s or more, then holds it (4 s per run by
 default); every trial runs with each controller of --controllers (default
-all three: paper, plain, damped), on the same task. Prints one table, a
+all four: paper, plain, damped, jparse), on the same task. Prints one table, a
 column per controller (or, with --json, one JSON object): runs that crossed
 a singular neighbourhood, NaN runs, torque- and joint-limit violations, runs
 over a velocity limit, runs where the torque-rate limiter engaged or the

@@ -16,6 +16,8 @@ from singularity_osc.core.osc import VARIANTS
 from singularity_osc.diagrams.scenarios import LoadScenario, scenario_names
 
 DEFAULT_SCENARIO = "panda_type1"
+# What --compare-with may overlay: every variant but the paper's.
+COMPARE_WITH = tuple(v for v in VARIANTS if v != "paper")
 
 
 def add_parser(subparsers) -> None:
@@ -62,7 +64,7 @@ def add_parser(subparsers) -> None:
     p.add_argument(
         "--compare-with",
         metavar="VARIANT",
-        help="also run plain or damped and overlay its torque in the plot",
+        help=f"also run one of {', '.join(COMPARE_WITH)} and overlay its torque",
     )
     p.add_argument(
         "--no-progress", action="store_true", help="no progress bar on stderr"
@@ -91,9 +93,10 @@ def run(args) -> int:
         raise CliError(
             f"unknown controller {args.controller!r}; choose from {', '.join(VARIANTS)}"
         )
-    if args.compare_with is not None and args.compare_with not in ("plain", "damped"):
+    if args.compare_with is not None and args.compare_with not in COMPARE_WITH:
         raise CliError(
-            f"--compare-with must be plain or damped, got {args.compare_with!r}"
+            f"--compare-with must be {', '.join(COMPARE_WITH[:-1])} or "
+            f"{COMPARE_WITH[-1]}, got {args.compare_with!r}"
         )
     scenario = _load(args)
     controller = args.controller or scenario.controller

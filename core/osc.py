@@ -1,5 +1,6 @@
 """Operational space control laws as joint accelerations: the paper's (eq. 14,
-blended at its borders) and the two baselines.
+blended at its borders) and the two baselines (the J-PARSE peer is
+``core.jparse_law``).
 
 Every law returns a desired joint acceleration ``qdd`` and the dynamically
 consistent null-space projector ``N`` of everything it controls (acceleration
@@ -28,7 +29,9 @@ from singularity_osc.core.robot_quantities import RobotQuantities
 from singularity_osc.core.task_split import TaskSplit
 from singularity_osc.core.validation import require_positive_fields
 
-VARIANTS = ("paper", "plain", "damped")
+# The controller variants: the paper's, the two baselines built from the same
+# parts, and J-PARSE as a peer (``core.jparse_law``).
+VARIANTS = ("paper", "plain", "damped", "jparse")
 
 
 @dataclasses.dataclass

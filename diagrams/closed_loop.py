@@ -145,7 +145,7 @@ def MakeClosedLoop(
             controller parameters, plant and visualization configs (checked
             by ``validate_closed_loop_fields``; name, duration and paper
             joint are not needed).
-        variant: ``"paper"``, ``"plain"`` or ``"damped"``; None: the
+        variant: ``"paper"``, ``"plain"``, ``"damped"`` or ``"jparse"``; None: the
             scenario's ``controller``.
         controller: a system to use instead of ``MakeController``: its
             output ``actuation`` drives the plant, and those of its inputs

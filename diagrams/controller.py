@@ -1,4 +1,4 @@
-"""The whole controller as one Drake Diagram, in three variants."""
+"""The whole controller as one Drake Diagram, in four variants."""
 
 # No ``from __future__ import annotations``: ``ControllerParams`` is loaded
 # from YAML by ``yaml_load_typed``, which needs real field types.
@@ -11,6 +11,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from singularity_osc.core.classification import ClassifierParams
 from singularity_osc.core.constraints import JointLimitParams
 from singularity_osc.core.conventions import CONTROL_PERIOD
+from singularity_osc.core.jparse_law import JParseParams
 from singularity_osc.core.osc import VARIANTS, OscParams
 from singularity_osc.core.strategies import Type1Params, Type2Params
 from singularity_osc.core.strategy_weights import WeightParams
@@ -47,6 +48,7 @@ class ControllerParams:
         type1, type2: strategy parameters (eqs. 15-19).
         exit_transition: eq. (20) parameters.
         osc: posture task and the damped baseline's floor.
+        jparse: the ``jparse`` variant's J-PARSE threshold and gains.
         joint_limits: the constraint layer (velocity and position limits).
         control_period: [s] the controller's sample period (1 kHz).
     """
@@ -60,6 +62,7 @@ class ControllerParams:
         default_factory=ExitTransitionParams
     )
     osc: OscParams = dataclasses.field(default_factory=OscParams)
+    jparse: JParseParams = dataclasses.field(default_factory=JParseParams)
     joint_limits: JointLimitParams = dataclasses.field(default_factory=JointLimitParams)
     control_period: float = CONTROL_PERIOD
 
@@ -94,6 +97,7 @@ PARAMETER_GROUPS: dict[str, type] = {
     "type2": Type2Params,
     "exit_transition": ExitTransitionParams,
     "osc": OscParams,
+    "jparse": JParseParams,
     "joint_limits": JointLimitParams,
 }
 
@@ -179,8 +183,9 @@ def MakeController(
     Args:
         robot: a registered robot name (``"panda"``, ``"puma560"``,
             ``"ur5"``); the controller builds its own model of it.
-        variant: ``"paper"`` (with the strategies), ``"plain"`` (no handling)
-            or ``"damped"`` (eigenvalue-clamped task inertia).
+        variant: ``"paper"`` (with the strategies), ``"plain"`` (no
+            handling), ``"damped"`` (eigenvalue-clamped task inertia) or
+            ``"jparse"`` (J-PARSE's inverse, ``core.jparse_law``).
         params: ``ControllerParams`` (default: ``default_controller_params``
             of ``robot``).
         tool_offset: the task frame's offset from the flange (see
@@ -216,6 +221,7 @@ def _build(plant, info: RobotInfo, variant, params: ControllerParams, q_nominal)
             info.nominal_q if q_nominal is None else q_nominal,
             variant=variant,
             params=params.osc,
+            jparse_params=params.jparse,
             control_period=dt,
         ),
     )

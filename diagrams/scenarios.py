@@ -107,7 +107,8 @@ class Scenario:
             (empty: hold it).
         paper_joint: 1-based index of the joint whose torque the paper plots.
         tool_offset: [m] (3) the task point in the flange frame.
-        controller: the variant, ``"paper"``, ``"plain"`` or ``"damped"``.
+        controller: the variant, ``"paper"``, ``"plain"``, ``"damped"`` or
+            ``"jparse"``.
         q_nominal: the null-space posture target (named pose or n numbers);
             None: the robot's nominal posture.
         controller_params: every parameter of the controller (a file names

@@ -9,6 +9,7 @@ from pydrake.systems.framework import Context, LeafSystem, State
 from singularity_osc.core import osc
 from singularity_osc.core.classification_blend import TickClassification
 from singularity_osc.core.conventions import CONTROL_PERIOD
+from singularity_osc.core.jparse_law import JParseParams, jparse_acceleration
 from singularity_osc.core.strategies import strategy_gamma
 from singularity_osc.core.validation import require_positive
 from singularity_osc.systems.validation import (
@@ -36,6 +37,11 @@ class OscTorque(LeafSystem):
       J^T)^-1``: the paper's "without strategy".
     - ``"damped"``: the full-task OSC with the eigenvalues of ``Lambda^-1``
       floored at ``params.damped_lambda_min`` (``core.osc.damped_inertia``).
+    - ``"jparse"``: J-PARSE's singularity-robust inverse (the authors'
+      ``jparse-robotics`` package) on the same task command, ``qdd = J_P
+      (F* - Jdot v)``, the posture in J-PARSE's null space
+      (``core.jparse_law``, whose docstring gives the law, its gains and
+      how it is fitted to this loop).
 
     Each gives a joint acceleration ``qdd``; for n > 6 the posture task
     (``core.osc.posture_acceleration``) is added in the null space of
@@ -72,8 +78,9 @@ class OscTorque(LeafSystem):
 
     Args:
         num_joints: n.
-        variant: ``"paper"``, ``"plain"`` or ``"damped"``.
+        variant: ``"paper"``, ``"plain"``, ``"damped"`` or ``"jparse"``.
         params: ``OscParams`` (posture gains, damped floor).
+        jparse_params: ``JParseParams`` (``"jparse"`` only).
         q_nominal: posture target (n) [rad] (used when n > 6).
         control_period: [s].
     """
@@ -85,6 +92,7 @@ class OscTorque(LeafSystem):
         *,
         variant: str = "paper",
         params: osc.OscParams | None = None,
+        jparse_params: JParseParams | None = None,
         control_period: float = CONTROL_PERIOD,
     ):
         super().__init__()
@@ -95,6 +103,7 @@ class OscTorque(LeafSystem):
         require_positive("OscTorque", "control_period", control_period)
         self._variant = variant
         self._params = params if params is not None else osc.OscParams()
+        self._jparse = jparse_params if jparse_params is not None else JParseParams()
         n = int(num_joints)
         self._n = n
         self._dt = float(control_period)
@@ -203,6 +212,9 @@ class OscTorque(LeafSystem):
         v_max = float(context.get_discrete_state(self._posture_speed).value()[0])
         if self._variant == "paper":
             qdd = self._paper(context, rq, a, v_max)
+        elif self._variant == "jparse":
+            qdd, N = jparse_acceleration(rq.J, a, self._jparse)
+            qdd = self._with_posture(rq, qdd, N, v_max)
         else:
             if self._variant == "damped":
                 Lambda = osc.damped_inertia(rq, self._params.damped_lambda_min)

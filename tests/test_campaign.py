@@ -429,12 +429,12 @@ def test_table_and_out_file(capsys, tmp_path):
     assert err == ""
     lines = out.splitlines()
     assert lines[0] == (
-        "campaign puma560: seed 0, 0.05 s per run, controllers paper, plain, damped"
+        "campaign puma560: seed 0, 0.05 s per run, controllers " + ", ".join(VARIANTS)
     )
-    # A column per controller (all three by default).
+    # A column per controller (all four by default).
     (head,) = [line for line in lines if line.split() == list(VARIANTS)]
     (runs,) = [line for line in lines if line.startswith("  runs  ")]
-    assert runs.split() == ["runs", "1", "1", "1"]
+    assert runs.split() == ["runs", *["1"] * len(VARIANTS)]
     assert head.index("paper") == runs.index("1")
     assert "crossed a singular neighbourhood" in out
     assert "reachable goals reached (1 mm, 0.01 rad)" in out

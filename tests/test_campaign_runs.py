@@ -23,6 +23,7 @@ import pytest
 
 from singularity_osc import cli
 from singularity_osc.analysis import campaign as dut
+from singularity_osc.core.osc import VARIANTS
 
 HAVE_DASK = importlib.util.find_spec("dask") is not None and (
     importlib.util.find_spec("distributed") is not None
@@ -182,7 +183,7 @@ def test_cli_journal_errors_are_one_line(capsys, tmp_path):
         (
             [*base[:-2], "--trials", "2", *out_file, "--resume"],
             "is of another campaign: controllers: paper in the journal, "
-            "paper,plain,damped here",
+            f"{','.join(VARIANTS)} here",
         ),
         (
             [*base, "--trials", "2", *out_file],

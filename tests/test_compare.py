@@ -265,7 +265,7 @@ def test_compare_end_to_end(capsys, tmp_path):
     header, _, body = parse_markdown(printed)
     assert header == [c.header for c in dut.COLUMNS]
     assert [(r[0], r[1]) for r in body] == [("puma_multi", v) for v in VARIANTS]
-    assert "[3/3]" in err and "Traceback" not in err
+    assert f"[{len(VARIANTS)}/{len(VARIANTS)}]" in err and "Traceback" not in err
     # The folder: one run per variant, the table twice, no staging left over.
     assert [p.name for p in tmp_path.iterdir()] == ["cmp"]
     assert sorted(p.name for p in out.iterdir()) == sorted(

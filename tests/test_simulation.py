@@ -149,7 +149,7 @@ def main(argv) -> int:
         (["--duration", "-1"], "--duration must be a positive number"),
         (["--duration", "abc"], "--duration expects seconds"),
         (["--controller", "pid"], "unknown controller 'pid'"),
-        (["--compare-with", "paper"], "--compare-with must be plain or damped"),
+        (["--compare-with", "paper"], "--compare-with must be plain, damped or jparse"),
         (["--controller", "plain", "--compare-with", "plain"], "is the simulated"),
     ],
 )

@@ -21,6 +21,7 @@ from singularity_osc.core.classification_blend import (
     TickClassification,
     classify_tick,
 )
+from singularity_osc.core.jparse_law import jparse_acceleration
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.core.strategies import (
     SjsTask,
@@ -361,6 +362,7 @@ def osc_torque(x: Inputs, variant):
         x.info.nominal_q,
         variant=variant,
         params=params(x.name).osc,
+        jparse_params=params(x.name).jparse,
         control_period=DT,
     )
 
@@ -409,6 +411,9 @@ def expected_torque(x: Inputs, variant, F, v_max=0.0):
                 rq, corner.split, a, gamma, corner.weights, corner.order
             )
             qdd = qdd + corner.share * with_posture(x, qdd_c, N, v_max)
+    elif variant == "jparse":
+        qdd, N = jparse_acceleration(rq.J, a, params(x.name).jparse)
+        qdd = with_posture(x, qdd, N, v_max)
     else:
         if variant == "damped":
             Lambda = osc.damped_inertia(rq, params(x.name).osc.damped_lambda_min)

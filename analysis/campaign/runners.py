@@ -638,7 +638,7 @@ def run_campaign(
     trial: TrialFunction = run_trial,
 ) -> tuple[dict, list[dict]]:
     """Runs the campaign: each trial index ``0 .. trials - 1`` with each
-    controller of ``variants`` (``core.osc.VARIANTS`` names, all three by
+    controller of ``variants`` (``core.osc.VARIANTS`` names, all four by
     default; the sampled task of an index is the same for all), locally or
     on Dask with ``dask_scheduler``. Returns ``(campaign_summary(...), trial
     dicts)`` (ordered by index, then variant in ``VARIANTS`` order; lost

@@ -226,8 +226,8 @@ def test_run_trial_runs_the_same_task_with_each_variant():
         }
         json.dumps(trial, allow_nan=False)
     # The classifier's sign-flip check runs once per index: in the paper run.
-    assert runs["plain"]["sign_flip_checks"] == runs["damped"]["sign_flip_checks"] == 0
-    assert runs["plain"]["verdict_changes"] == runs["damped"]["verdict_changes"] == 0
+    for v in VARIANTS[1:]:
+        assert runs[v]["sign_flip_checks"] == runs[v]["verdict_changes"] == 0
 
 
 def test_check_variants():
@@ -414,6 +414,26 @@ def test_tiny_campaign_prints_one_json_object(capsys):
     assert paper["runs"] == 4 and paper["nan_runs"] == 0
     assert summary["sign_flip_checks"] > 0
     assert err == ""  # no progress bar when stderr is not a terminal
+
+
+def test_tiny_ur5_campaign_with_the_paper_and_jparse(capsys):
+    # The UR5's campaign: its singular families for the starts, its
+    # Cartesian speed limit for the goals, both controllers on each task.
+    code, out, err = run_cli(
+        capsys,
+        "campaign --robot ur5 --trials 3 --duration 0.2 --workers 1 --seed 2 "
+        "--controllers paper,jparse --json",
+    )
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["robot"] == "ur5" and summary["trials"] == 3
+    assert summary["controllers"] == ["paper", "jparse"]
+    assert summary["runs"] == 6 and summary["failed_runs"] == 0
+    for name in ("paper", "jparse"):
+        c = summary["by_controller"][name]
+        assert set(dut.CONTROLLER_SUMMARY_KEYS) <= set(c)
+        assert c["runs"] == 3 and c["nan_runs"] == 0
+    assert summary["sign_flip_checks"] > 0  # the classifier's, in the paper runs
 
 
 def test_table_and_out_file(capsys, tmp_path):

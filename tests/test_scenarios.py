@@ -15,6 +15,7 @@ from singularity_osc.diagrams.controller import (
     ControllerParams,
     default_controller_params,
 )
+from singularity_osc.models import make_robot_plant
 from singularity_osc.models.panda import Q_AXES137, Q_READY
 from singularity_osc.models.puma560 import NAMED_POSES as PUMA_POSES
 
@@ -50,7 +51,14 @@ def load_error(tmp_path, text: str) -> str:
 
 
 def test_the_shipped_scenarios():
-    assert dut.scenario_names() == ["panda_type1", "panda_type2", "puma_multi"]
+    assert dut.scenario_names() == [
+        "panda_type1",
+        "panda_type2",
+        "puma_multi",
+        "ur5_elbow",
+        "ur5_shoulder",
+        "ur5_wrist",
+    ]
     assert sorted(p.stem for p in SCENARIOS_DIR.glob("*.yaml")) == dut.scenario_names()
     for name in dut.scenario_names():
         by_name = dut.LoadScenario(name=name)
@@ -117,6 +125,71 @@ def test_puma_multi():
     assert (move.rotation_angle, move.duration, hold.duration) == (0.4, 2.0, 6.0)
     assert s.controller_params == default_controller_params("puma560")
     assert s.controller_params.classifier.lambda_min == 0.005
+
+
+def _task_pose(robot: str, q):
+    plant, info = make_robot_plant(robot)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, np.asarray(q, dtype=float))
+    return info, info.task_frame.CalcPoseInWorld(context)
+
+
+def _peak_speed(move: Move) -> float:
+    return 15 / 8 * np.linalg.norm(move.offset) / move.duration
+
+
+def test_ur5_wrist():
+    s = dut.LoadScenario(name="ur5_wrist")
+    assert (s.robot, s.q0, s.paper_joint, s.duration) == ("ur5", "wrist_lock", 5, 12.5)
+    q0 = dut.initial_positions(s)
+    assert q0[4] == 0.0  # axes 4 and 6 parallel
+    hold, sinusoid = dut.trajectory_segments(s)
+    assert (hold.duration, sinusoid.period, sinusoid.cycles) == (0.5, 6.0, 2)
+    # Along the tool axis at the start, 0.1 m.
+    info, X_W0 = _task_pose("ur5", q0)
+    amplitude = np.asarray(sinusoid.amplitude)
+    assert np.linalg.norm(amplitude) == pytest.approx(0.1, abs=1e-4)
+    np.testing.assert_allclose(
+        amplitude / np.linalg.norm(amplitude), X_W0.rotation().col(2), atol=1e-3
+    )
+    peak = 2 * np.pi * np.linalg.norm(amplitude) / sinusoid.period
+    assert peak < info.task_speed_limit[0]
+    assert s.controller_params == default_controller_params("ur5")
+
+
+def test_ur5_elbow_goals_are_outside_the_workspace():
+    s = dut.LoadScenario(name="ur5_elbow")
+    assert (s.robot, s.q0, s.paper_joint, s.duration) == ("ur5", "home", 3, 36.0)
+    segments = dut.trajectory_segments(s)
+    moves = [seg for seg in segments if isinstance(seg, Move)]
+    np.testing.assert_array_equal(
+        [m.offset for m in moves], [[-0.6, 0, 0], [0, -0.8, 0], [0, 0, 0.6]]
+    )
+    assert sum(seg.duration for seg in segments) == s.duration
+    info, X_W0 = _task_pose("ur5", dut.initial_positions(s))
+    # The goals' wrist centres (orientation held) beyond the reach of the
+    # wrist centre from the shoulder point: beyond it at the stretched
+    # elbow, with a margin for any posture (the scenario's comment).
+    centre = X_W0.translation() - 0.0823 * X_W0.rotation().col(2)
+    shoulder = np.array([0.0, 0.0, 0.089159])
+    for m in moves:
+        assert np.linalg.norm(centre + m.offset - shoulder) > 1.1
+        assert _peak_speed(m) < info.task_speed_limit[0]
+    assert s.controller_params == default_controller_params("ur5")
+
+
+def test_ur5_shoulder_goal_is_on_the_axis_of_joint_1():
+    s = dut.LoadScenario(name="ur5_shoulder")
+    assert (s.robot, s.q0, s.paper_joint, s.duration) == ("ur5", "home", 1, 12.0)
+    move, hold, back, rest = dut.trajectory_segments(s)
+    assert isinstance(hold, Hold) and isinstance(back, Return)
+    assert isinstance(rest, Hold)
+    info, X_W0 = _task_pose("ur5", dut.initial_positions(s))
+    goal = X_W0.translation() + move.offset
+    np.testing.assert_allclose(goal[:2], 0.0, atol=1e-4)  # axis 1 is z
+    assert X_W0.rotation().col(2) @ [0, 0, -1] == pytest.approx(1.0)  # tool down
+    assert _peak_speed(move) < info.task_speed_limit[0]
+    assert s.controller_params == default_controller_params("ur5")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -22,7 +22,7 @@ def scenarios():
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
-@pytest.mark.parametrize("name", ["panda_type1", "panda_type2", "puma_multi"])
+@pytest.mark.parametrize("name", scenario_names())
 def test_every_scenario_and_variant_builds(scenarios, name, variant):
     h = MakeClosedLoop(
         scenarios[name], variant=variant, log=dut.logged_signals(variant)

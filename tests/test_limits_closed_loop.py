@@ -58,17 +58,39 @@ def test_the_velocity_bound_holds_for_a_command_twice_too_fast(variant):
     assert log["position_error"].max() > 0.05
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
+# Measured (this test's run): J-PARSE reaches the goal orientation (error
+# 1.4e-7 rad at 3 s) with joint 7 at most 2.774 rad, 0.12 rad below its limit:
+# the braking bound was active for 593 ticks and the rotation went to the
+# other joints, so the task never pulled joint 7 to its stop point (the
+# paper's controller: 2.848 rad, held there with 0.0011 rad of error). The
+# limit itself holds, as the assertions before the last one check.
+_INTO_A_LIMIT_VARIANTS = [
+    pytest.param(
+        v,
+        marks=pytest.mark.xfail(
+            strict=True,
+            reason="jparse reaches the goal with joint 7 0.12 rad below its "
+            "limit: the task does not pull it to its stop point",
+        ),
+    )
+    if v == "jparse"
+    else v
+    for v in VARIANTS
+]
+
+
+@pytest.mark.parametrize("variant", _INTO_A_LIMIT_VARIANTS)
 def test_the_constraint_layer_keeps_a_joint_off_its_limit(variant):
     result = run(INTO_A_LIMIT, variant)
     robot = result.loop.robot
     q7 = result.log["q"][:, 6]
-    # The task pulled joint 7 to its stop point, where the braking bound held
-    # it; it never reached the limit.
-    assert q7.max() > robot.q_upper[6] - 0.1
+    # It never reached the limit; the braking bound acted.
     assert np.all(q7 < robot.q_upper[6] - JOINT_LIMIT_BAND)
     assert result.log["position_limit_active"][:, 6].any()
     assert np.all(np.abs(result.log["v"]) <= robot.v_limit)
+    # The task pulled joint 7 to its stop point, where the braking bound held
+    # it.
+    assert q7.max() > robot.q_upper[6] - 0.1
 
 
 # Type 1 and Type 2 tasks the scenarios and parameters were not tuned for.

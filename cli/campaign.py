@@ -45,6 +45,7 @@ from singularity_osc.cli.common import (
     parse_seconds,
 )
 from singularity_osc.core.osc import VARIANTS
+from singularity_osc.models import robot_names
 
 DEFAULT_DASK_TIMEOUT = 10.0  # [s]
 DEFAULT_RETRIES = 2  # the runners' DEFAULT_RETRIES (not imported: pydrake)
@@ -58,7 +59,9 @@ def add_parser(subparsers) -> None:
         help="random runs through singular neighbourhoods, one summary table",
         description=__doc__.split("\n\n", 1)[1],
     )
-    p.add_argument("--robot", required=True, metavar="R", help="panda | puma560")
+    p.add_argument(
+        "--robot", required=True, metavar="R", help=" | ".join(robot_names())
+    )
     p.add_argument("--trials", required=True, metavar="N", help="number of runs")
     p.add_argument("--seed", default="0", metavar="S", help="campaign seed (0)")
     p.add_argument(

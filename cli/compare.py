@@ -1,7 +1,7 @@
 """``singularity-osc compare``: every paper scenario with every controller.
 
 Runs each shipped scenario with each controller variant (``paper``, ``plain``,
-``damped``) in parallel worker processes, each run written into
+``damped``, ``jparse``) in parallel worker processes, each run written into
 ``DIR/<scenario>_<variant>``, then prints one Markdown table of the runs and
 writes it as ``compare.csv`` and ``compare.json`` in DIR. Every number in the
 table is read from the runs' ``summary.json``. An error leaves no (or, when

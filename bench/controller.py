@@ -22,9 +22,16 @@ one ``AdvanceTo`` per tick; numbers are per tick in microseconds.
   untimed lambdas are charged to the callback that evaluates them).
 - ``plant_step``: the plant alone, actuated by the constant gravity torque
   at the pose (``probes.ConstantActuation``): ``AdvanceTo(t + 1 ms)``.
-- ``scenario`` (one row per robot): the real-time factor of the paper
-  controller tracking a moving goal (Panda from ``ready``, 0.8 m along +x
-  in 2 s; PUMA from ``elbow_wrist_double``, 0.1 m outward in 1 s and back).
+- ``tracking`` (one row per robot): the real-time factor (simulated over
+  wall time) of the paper controller tracking a moving goal (Panda from
+  ``ready``, 0.8 m along +x in 2 s; PUMA from ``elbow_wrist_double``, 0.1 m
+  outward in 1 s and back).
+- ``scenario`` (one row per shipped scenario): the real-time factor of the
+  paper controller running the scenario for its whole duration, without
+  visualisation or logging.
+
+Per tick the rows give the median, the 99th and 99.9th percentiles, the
+maximum and the fraction of the measured ticks over 1 ms (``report.tick_stats``).
 
 Wall time (``time.perf_counter_ns``) is what the JSON rows and targets use;
 the text table adds the thread's CPU time (``time.thread_time_ns``), which
@@ -56,7 +63,11 @@ from singularity_osc.diagrams.controller import (
     MakeController,
     default_controller_params,
 )
-from singularity_osc.diagrams.scenarios import Scenario, TrajectorySegment
+from singularity_osc.diagrams.scenarios import (
+    LoadScenario,
+    Scenario,
+    TrajectorySegment,
+)
 from singularity_osc.models import BenchPose, get_robot_spec, make_robot_plant
 from singularity_osc.systems.singularity_classifier import SingularityClassifier
 
@@ -356,18 +367,14 @@ class ScenarioRun:
     case: str
 
 
-def measure_scenario(robot: str, duration: float | None = None) -> ScenarioRun:
-    """Real-time factor of the paper controller tracking the scenario's goal
-    (``duration`` defaults to the segments' total): plant, controller and
-    trajectory source included."""
-    q0, segments = scenario_segments(robot)
-    loop = MakeClosedLoop(_scenario(robot, q0, segments), variant="paper")
+def _timed_run(loop: ClosedLoop, duration: float) -> ScenarioRun:
+    """Advances ``loop`` (a fresh closed loop with the paper classifier) by
+    ``duration`` simulated seconds, CHUNK ticks per AdvanceTo, timing only
+    the AdvanceTo calls."""
     simulator = Simulator(loop.diagram)
     simulator.Initialize()
     classifier = loop.controller.GetSubsystemByName("singularity_classifier")
     classifier_context = classifier.GetMyContextFromRoot(simulator.get_context())
-    if duration is None:
-        duration = loop.trajectory.duration
     period = loop.scenario.controller_params.control_period
     steps = max(1, round(duration / period))
     clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
@@ -391,3 +398,24 @@ def measure_scenario(robot: str, duration: float | None = None) -> ScenarioRun:
         cpu * 1e-9,
         _case_summary(states),
     )
+
+
+def measure_scenario(robot: str, duration: float | None = None) -> ScenarioRun:
+    """Real-time factor of the paper controller tracking the scenario's goal
+    (``duration`` defaults to the segments' total): plant, controller and
+    trajectory source included."""
+    q0, segments = scenario_segments(robot)
+    loop = MakeClosedLoop(_scenario(robot, q0, segments), variant="paper")
+    if duration is None:
+        duration = loop.trajectory.duration
+    return _timed_run(loop, duration)
+
+
+def measure_shipped_scenario(name: str, duration: float | None = None) -> ScenarioRun:
+    """Real-time factor of a shipped scenario (``scenario_names()``) with the
+    paper controller, as ``simulate`` runs it but with no visualisation and
+    no logging: plant, controller and trajectory source. ``duration`` [s]
+    defaults to the scenario's."""
+    scenario = LoadScenario(name=name)
+    loop = MakeClosedLoop(scenario, variant="paper")
+    return _timed_run(loop, scenario.duration if duration is None else duration)

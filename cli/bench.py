@@ -6,9 +6,11 @@ Prints medians and 99th percentiles per robot (``bench/`` documents each
 method): ``controller``, per 1 ms tick of a closed loop held at a regular, a
 near-singular and a degenerate pose, the whole controller of each variant,
 the exclusive time of each system of the paper controller and the plant
-step, with the ratio to ``plain``, the real-time factor of a tracking
-scenario and the targets; ``kinematics``, ``classifier`` and ``sharing``,
-per call or per simulator step. ``--section all`` runs every section; with
+step (also p99.9, max and the fraction of ticks over 1 ms), with the ratio
+to ``plain``, the real-time factor of a tracking run per robot and of each
+shipped scenario (paper controller, no visualisation), and the targets;
+``kinematics``, ``classifier`` and ``sharing``, per call or per simulator
+step. ``--section all`` runs every section; with
 ``--json`` its controller rows also carry ``"section": "controller"``.
 """
 
@@ -19,7 +21,7 @@ import sys
 
 from singularity_osc.bench.controller import DEFAULT_TICKS, WARM_UP_TICKS
 from singularity_osc.bench.sections import SECTIONS
-from singularity_osc.cli.common import parse_integer
+from singularity_osc.cli.common import parse_integer, parse_seconds
 
 
 def add_parser(subparsers) -> None:
@@ -48,6 +50,13 @@ def add_parser(subparsers) -> None:
         help="measured control ticks per run of the controller section, after "
         f"{WARM_UP_TICKS} warm-up ticks (default {DEFAULT_TICKS})",
     )
+    p.add_argument(
+        "--scenario-duration",
+        default=None,
+        metavar="S",
+        help="simulated time of each shipped scenario's real-time-factor run "
+        "in the controller section [s] (default: each scenario's own)",
+    )
     p.add_argument("--json", action="store_true", help="print a JSON list of rows")
     p.set_defaults(run=run)
 
@@ -59,11 +68,17 @@ def _progress(text: str) -> None:
 def run(args) -> int:
     calls = parse_integer(args.calls, "--calls")
     ticks = parse_integer(args.ticks, "--ticks")
+    scenario_duration = (
+        None
+        if args.scenario_duration is None
+        else parse_seconds(args.scenario_duration, "--scenario-duration")
+    )
     sections = (*SECTIONS, "controller") if args.section == "all" else (args.section,)
 
     # Imported here: the benchmarks pull in the controller and pydrake.
     from singularity_osc.bench import report
     from singularity_osc.bench import sections as per_call
+    from singularity_osc.diagrams.scenarios import scenario_names
     from singularity_osc.models import robot_names
 
     rows = []
@@ -73,7 +88,13 @@ def run(args) -> int:
                 rows += per_call.SECTION_ROWS[section](robot, calls)
     controller = None
     if "controller" in sections:
-        controller = report.controller_bench(robot_names(), ticks, progress=_progress)
+        controller = report.controller_bench(
+            robot_names(),
+            ticks,
+            scenarios=scenario_names(),
+            scenario_duration=scenario_duration,
+            progress=_progress,
+        )
     if args.json:
         if controller is not None:
             extra = {"section": "controller"} if rows else {}

@@ -16,6 +16,7 @@ import pytest
 from singularity_osc.bench import controller as bench_controller
 from singularity_osc.bench import report
 from singularity_osc.cli import main
+from singularity_osc.diagrams.scenarios import LoadScenario, scenario_names
 from singularity_osc.models import get_robot_spec, robot_names
 
 REQUIRED = {"section", "robot", "case", "median_us", "p99_us"}
@@ -105,7 +106,7 @@ def controller_output():
     """stdout and stderr of the default section with 20 ticks (run once)."""
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main(["bench", "--ticks", "20", "--json"])
+        code = main(["bench", "--ticks", "20", "--scenario-duration", "0.02", "--json"])
     assert code == 0
     return out.getvalue(), err.getvalue()
 
@@ -115,7 +116,9 @@ def test_controller_json_has_every_row_and_nothing_else():
     rows = json.loads(out)  # the whole of stdout is one JSON list
     assert isinstance(rows, list)
     assert "bench controller:" in err  # progress went to stderr
-    timed = [r for r in rows if r["component"] != "scenario"]
+    runs = ("scenario", "tracking")
+    timed = [r for r in rows if r["component"] not in runs]
+    tracking = [r for r in rows if r["component"] == "tracking"]
     scenarios = [r for r in rows if r["component"] == "scenario"]
     keys = [(r["robot"], r["pose"], r["component"]) for r in timed]
     assert len(keys) == len(set(keys))
@@ -138,22 +141,31 @@ def test_controller_json_has_every_row_and_nothing_else():
             "component",
             "median_us",
             "p99_us",
+            "p999_us",
+            "max_us",
+            "over_1ms",
             "ratio_to_plain",
         }, r
-    assert sorted(r["robot"] for r in scenarios) == sorted(robot_names())
-    for r in scenarios:
+    assert sorted(r["robot"] for r in tracking) == sorted(robot_names())
+    for r in tracking:
         assert set(r) == {"robot", "component", "real_time_factor"}
+        assert math.isfinite(r["real_time_factor"]) and r["real_time_factor"] > 0
+    assert [r["scenario"] for r in scenarios] == scenario_names()
+    for r in scenarios:
+        assert set(r) == {"robot", "component", "scenario", "real_time_factor"}
+        assert r["robot"] == LoadScenario(name=r["scenario"]).robot
         assert math.isfinite(r["real_time_factor"]) and r["real_time_factor"] > 0
 
 
 def test_controller_numbers_are_finite_and_positive():
     rows = json.loads(controller_output()[0])
     for r in rows:
-        if r["component"] == "scenario":
+        if r["component"] in ("scenario", "tracking"):
             continue
         values = [r["median_us"], r["p99_us"], r["ratio_to_plain"]]
         assert all(math.isfinite(v) for v in values), r
-        assert r["p99_us"] >= r["median_us"], r
+        assert r["max_us"] >= r["p999_us"] >= r["p99_us"] >= r["median_us"], r
+        assert 0.0 <= r["over_1ms"] <= 1.0, r
         # A system that a tick never calls has 0: the Type 1 strategy at a
         # regular pose (nothing reads its tasks outside the neighbourhood).
         may_be_zero = r["component"] in bench_controller.SYSTEMS and (
@@ -231,12 +243,116 @@ def test_scenario_goals_move_and_come_back():
 
 def test_controller_text_report(capsys):
     bench = report.controller_bench(
-        ["puma560"], ticks=3, warm_up=2, with_scenarios=False
+        ["puma560"],
+        ticks=3,
+        warm_up=2,
+        with_tracking=False,
+        scenarios=["puma_multi"],
+        scenario_duration=0.02,
     )
     report.print_report(bench, 3, 2)
     out = capsys.readouterr().out
+    assert "p99.9" in out and ">1ms %" in out
+    assert "scenario puma_multi" in out
+    assert "scenario puma_multi: real-time factor >= 5:" in out
+    assert "puma560 degenerate: controller_paper p99 <= 500 us:" in out
     assert "elbow_lock, q3 = Q3_ELBOW_LOCK + 0.05: 1 singular direction" in out
     assert "exactly one singular direction, as intended" in out
-    assert out.count("controller_paper") == 3
+    table = [line for line in out.splitlines() if line.startswith("puma560 ")]
+    assert sum(line.split()[2] == "controller_paper" for line in table) == 3
     assert "targets (judged on wall time):" in out
     assert "puma560 degenerate: singularity_classifier < 1 ms" in out
+
+
+# --- the statistics and the table, on made-up numbers ------------------------
+
+
+def test_tick_stats_against_sorted_values():
+    # 1000 ticks: 1, 2, ..., 1000 us, then the 5 slowest made > 1 ms.
+    values = np.arange(1.0, 1001.0)
+    values[-5:] = [1000.5, 1200.0, 1500.0, 2000.0, 9000.0]
+    rng = np.random.default_rng(3)
+    stats = report.tick_stats(rng.permutation(values))
+    assert set(stats) == set(report.STAT_KEYS)
+    assert stats["median_us"] == 500.5
+    # numpy's linear interpolation: rank p/100 * (n - 1) of the sorted values.
+    assert stats["p99_us"] == pytest.approx(990.0 + 0.01 * 1.0)
+    ordered = np.sort(values)
+    rank = 0.999 * 999
+    expected = ordered[int(rank)] + (rank - int(rank)) * (
+        ordered[int(rank) + 1] - ordered[int(rank)]
+    )
+    assert stats["p999_us"] == pytest.approx(expected)
+    assert stats["max_us"] == 9000.0
+    assert stats["over_1ms"] == 5 / 1000  # 1000.0 itself is not over
+
+
+def test_tick_stats_rejects_no_ticks():
+    with pytest.raises(ValueError, match="tick_stats"):
+        report.tick_stats([])
+
+
+def test_format_row_prints_every_statistic():
+    row = {
+        "robot": "panda",
+        "pose": "degenerate",
+        "component": "controller_paper",
+        **report.tick_stats([100.0, 200.0, 300.0, 2500.0]),
+        "ratio_to_plain": 1.25,
+        "cpu_median_us": 240.0,
+        "cpu_p99_us": 2000.0,
+        "cpu_ratio_to_plain": 1.5,
+    }
+    fields = report.format_row(row, "a note").split()
+    assert fields[:3] == ["panda", "degenerate", "controller_paper"]
+    assert fields[3:12] == [
+        "250.0",  # median
+        "2434.0",  # p99: 300 + 0.97 * 2200
+        "2493.4",  # p99.9: 300 + 0.997 * 2200
+        "2500.0",  # max
+        "25.0",  # % over 1 ms
+        "1.25",
+        "240.0",
+        "2000.0",
+        "1.50",
+    ]
+    assert fields[12:] == ["a", "note"]
+
+
+def test_targets_cover_every_pose_and_scenario():
+    def paper(robot, pose, median, p99, ratio):
+        return {
+            "robot": robot,
+            "pose": pose,
+            "component": "controller_paper",
+            "median_us": median,
+            "p99_us": p99,
+            "over_1ms": 0.0,
+            "ratio_to_plain": ratio,
+        }
+
+    rows = [
+        paper("panda", "neighbourhood", 90.0, 400.0, 1.4),
+        paper("puma560", "degenerate", 300.0, 700.0, 1.6),
+        {
+            "robot": "panda",
+            "component": "scenario",
+            "scenario": "panda_type1",
+            "real_time_factor": 6.0,
+        },
+        {"robot": "panda", "component": "tracking", "real_time_factor": 1.0},
+    ]
+    ratio = "controller_paper <= 1.5x controller_plain (medians)"
+    p99 = "controller_paper p99 <= 500 us"
+    assert report.targets(rows) == [
+        (True, f"panda neighbourhood: {ratio}: x1.40"),
+        (False, f"puma560 degenerate: {ratio}: x1.60"),
+        (True, f"panda neighbourhood: {p99}: 400.0 us (0.0 % of ticks over 1 ms)"),
+        (False, f"puma560 degenerate: {p99}: 700.0 us (0.0 % of ticks over 1 ms)"),
+        (
+            True,
+            "panda neighbourhood: controller_paper <= 100 us per tick "
+            "(median): 90.0 us",
+        ),
+        (True, "scenario panda_type1: real-time factor >= 5: 6.00"),
+    ]

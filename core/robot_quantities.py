@@ -18,6 +18,7 @@ from pydrake.systems.framework import Context
 from scipy.linalg import lapack
 
 from singularity_osc.core import kinematics
+from singularity_osc.core.compiled import MATRIX, jit
 from singularity_osc.core.hessian import kinematic_hessian
 from singularity_osc.core.inertia import inverse_task_inertia, lambda_per_direction
 
@@ -108,27 +109,63 @@ class RobotQuantities:
         return np.maximum(np.linalg.eigvalsh(self.Lambda_inv), 0.0)
 
 
-@functools.lru_cache(maxsize=8)
-def _lower_mask(n: int) -> np.ndarray:
-    return np.tril(np.ones((n, n), dtype=bool))
+@jit((MATRIX,))
+def _cholesky_and_inverse(A):
+    """L (lower, A = L L^T, from A's lower triangle) and A^-1 (from L^-1,
+    exactly symmetric); info > 0: the leading minor of that order is not
+    positive definite (L and A^-1 then hold nothing)."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:  # also NaN
+            return L, np.zeros((n, n)), j + 1
+        d = np.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    W = np.zeros((n, n))  # L^-1, lower
+    for j in range(n):
+        W[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            t = 0.0
+            for k in range(j, i):
+                t -= L[i, k] * W[k, j]
+            W[i, j] = t / L[i, i]
+    A_inv = np.empty((n, n))  # L^-T L^-1
+    for i in range(n):
+        for j in range(i, n):
+            t = 0.0
+            for k in range(j, n):
+                t += W[k, i] * W[k, j]
+            A_inv[i, j] = t
+            A_inv[j, i] = t
+    return L, A_inv, 0
 
 
 def cholesky_and_inverse(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Lower Cholesky factor L of A (A = L L^T) and A^-1, by LAPACK potrf/potri.
+    """Lower Cholesky factor L of A (A = L L^T, from A's lower triangle) and
+    A^-1, compiled (``core.compiled``).
 
-    Called directly because numpy's per-call overhead dominates at n = 7
-    (against ``cholesky`` + ``solve_triangular``).
+    Not LAPACK's potrf/potri through scipy: scipy's OpenBLAS runs potri
+    multi-threaded even at n = 7, and on a loaded machine its threads'
+    hand-offs cost up to a millisecond per call (``bench`` and the notes of
+    issue 10); the loops here run in the calling thread.
 
     Raises:
         ValueError: A is not symmetric positive definite.
     """
-    L, info = lapack.dpotrf(A, lower=1, clean=1)
+    L, A_inv, info = _cholesky_and_inverse(np.ascontiguousarray(A, dtype=float))
     if info != 0:
-        raise ValueError(f"the mass matrix is not positive definite (potrf {info})")
-    lower_inv, info = lapack.dpotri(L, lower=1)
-    if info != 0:
-        raise ValueError(f"the mass matrix is singular (potri {info})")
-    return L, np.where(_lower_mask(len(A)), lower_inv, lower_inv.T)
+        raise ValueError(
+            f"the mass matrix is not positive definite (leading minor {info})"
+        )
+    return L, A_inv
 
 
 def singular_value_decomposition(J: np.ndarray):

@@ -6,6 +6,8 @@ import dataclasses
 import math
 import numbers
 
+import numpy as np
+
 
 def is_finite_real(value) -> bool:
     """Whether ``value`` is a finite real number (a bool is not one)."""
@@ -36,3 +38,18 @@ def require_positive_fields(obj, names=None, owner: str | None = None) -> None:
     owner = owner or type(obj).__name__
     for name in names or [f.name for f in dataclasses.fields(obj)]:
         require_positive(owner, name, getattr(obj, name))
+
+
+def require_positive_vector(owner: str, name: str, value, size=None) -> np.ndarray:
+    """``value`` as a float vector (of ``size`` entries, when given) whose
+    entries are all finite and strictly positive.
+
+    Raises:
+        ValueError: naming ``owner: name`` and, for bad entries, the values.
+    """
+    x = np.asarray(value, dtype=float)
+    if x.ndim != 1 or (size is not None and len(x) != size):
+        raise ValueError(f"{owner}: {name} must be a vector of {size or 'n'} values")
+    if not np.all(np.isfinite(x) & (x > 0)):
+        raise ValueError(f"{owner}: {name} must be positive, got {x.tolist()}")
+    return x

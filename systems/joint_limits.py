@@ -8,16 +8,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem, ValueProducer
 
 from singularity_osc.core.constraints import JointLimitParams, constrained_acceleration
+from singularity_osc.core.validation import require_positive_vector
 from singularity_osc.systems.validation import eval_finite, eval_robot_quantities
-
-
-def _positive_vector(name: str, value, n: int | None = None) -> np.ndarray:
-    x = np.asarray(value, dtype=float)
-    if x.ndim != 1 or (n is not None and len(x) != n):
-        raise ValueError(f"JointLimits: {name} must be a vector of {n or 'n'} values")
-    if not np.all(np.isfinite(x) & (x > 0)):
-        raise ValueError(f"JointLimits: {name} must be positive, got {x.tolist()}")
-    return x
 
 
 class JointLimits(LeafSystem):
@@ -83,10 +75,12 @@ class JointLimits(LeafSystem):
         self._params = params if params is not None else JointLimitParams()
         if not isinstance(self._params, JointLimitParams):
             raise ValueError("JointLimits: params must be JointLimitParams")
-        self._v_limit = _positive_vector("v_limit", v_limit)
+        self._v_limit = require_positive_vector("JointLimits", "v_limit", v_limit)
         n = len(self._v_limit)
         self._n = n
-        self._torque_limit = _positive_vector("torque_limit", torque_limit, n)
+        self._torque_limit = require_positive_vector(
+            "JointLimits", "torque_limit", torque_limit, n
+        )
         self._q_lower = np.asarray(q_lower, dtype=float)
         self._q_upper = np.asarray(q_upper, dtype=float)
         if (

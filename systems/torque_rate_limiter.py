@@ -13,7 +13,7 @@ from pydrake.systems.framework import (
 
 from singularity_osc.core.conventions import CONTROL_PERIOD
 from singularity_osc.core.rate_limit import limit_rate
-from singularity_osc.core.validation import require_positive
+from singularity_osc.core.validation import require_positive, require_positive_vector
 from singularity_osc.systems.validation import eval_finite
 
 
@@ -54,12 +54,9 @@ class TorqueRateLimiter(LeafSystem):
 
     def __init__(self, max_rate, control_period: float = CONTROL_PERIOD):
         super().__init__()
-        max_rate = np.asarray(max_rate, dtype=float)
-        if max_rate.ndim != 1 or not np.all(np.isfinite(max_rate) & (max_rate > 0)):
-            raise ValueError(
-                f"TorqueRateLimiter: max_rate must be positive rates [N m/s], "
-                f"got {max_rate.tolist()}"
-            )
+        max_rate = require_positive_vector(
+            "TorqueRateLimiter", "max_rate [N m/s]", max_rate
+        )
         require_positive("TorqueRateLimiter", "control_period", control_period)
         n = len(max_rate)
         self._step = max_rate * control_period

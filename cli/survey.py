@@ -11,6 +11,7 @@ from singularity_osc.analysis.survey import survey_thresholds
 from singularity_osc.cli.common import (
     CliError,
     check_robot_name,
+    parse_integer,
     parse_numbers,
     parse_positive,
 )
@@ -45,16 +46,6 @@ def add_parser(subparsers) -> None:
     p.set_defaults(run=run)
 
 
-def _count(text: str, option: str, minimum: int) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise CliError(f"{option} expects an integer, got {text!r}") from None
-    if value < minimum:
-        raise CliError(f"{option} must be at least {minimum}, got {value}")
-    return value
-
-
 def run(args) -> int:
     robot = check_robot_name(args.robot)
     thresholds = None
@@ -64,8 +55,8 @@ def run(args) -> int:
             raise CliError(f"--thresholds must be positive, got {args.thresholds!r}")
     s = survey_thresholds(
         robot,
-        samples=_count(args.samples, "--samples", 1),
-        seed=_count(args.seed, "--seed", 0),
+        samples=parse_integer(args.samples, "--samples", 1),
+        seed=parse_integer(args.seed, "--seed", 0),
         sigma_floor=parse_positive(args.sigma_floor, "--sigma-floor"),
         thresholds=thresholds,
     )

@@ -271,9 +271,17 @@ def measure_controller(
 
 @dataclasses.dataclass
 class SystemsRun:
+    """``calls_per_tick`` counts every timed callback of a system (a system
+    with a cache entry and a discrete update that reads it makes 2 calls per
+    tick while computing once); ``max_calls_per_callback`` is the most calls
+    per tick of any one of its callbacks (1.0: nothing is computed twice),
+    ``callbacks`` how many distinct callbacks it ran."""
+
     timings: dict[str, Timings]  # exclusive per measured tick, by system
     calls_per_tick: dict[str, float]
     controller: Timings  # probe + updates per tick, in the same run
+    max_calls_per_callback: dict[str, float] = dataclasses.field(default_factory=dict)
+    callbacks: dict[str, int] = dataclasses.field(default_factory=dict)
 
 
 def measure_systems(robot: str, q0, ticks: int, warm_up: int, locked=()) -> SystemsRun:
@@ -301,10 +309,24 @@ def measure_systems(robot: str, q0, ticks: int, warm_up: int, locked=()) -> Syst
         calls[name] += totals.calls
     if unknown:
         raise RuntimeError(f"bench controller: unexpected timed systems {unknown}")
+    # Per (system, callback, tick): does any one callback run twice a tick?
+    per_callback: dict[tuple[str, str, int], int] = {}
+    for c in timer.calls:
+        k = _tick(c.time, bench.period)
+        if k in index:
+            key = (c.system, c.callback, k)
+            per_callback[key] = per_callback.get(key, 0) + 1
+    most = dict.fromkeys(SYSTEMS, 0)
+    names: dict[str, set] = {name: set() for name in SYSTEMS}
+    for (name, callback, _), count in per_callback.items():
+        most[name] = max(most[name], count)
+        names[name].add(callback)
     return SystemsRun(
         {name: Timings(wall[name] * 1e-3, cpu[name] * 1e-3) for name in SYSTEMS},
         {name: c / ticks for name, c in calls.items()},
         _controller_ticks(bench, timer.calls, measured, "timed paper"),
+        {name: float(most[name]) for name in SYSTEMS},
+        {name: len(names[name]) for name in SYSTEMS},
     )
 
 

@@ -149,10 +149,7 @@ def controller_bench(
             rows.append(_row(robot, pose, "plant_step", plant_step, plain))
             for name in SYSTEMS:
                 rows.append(_row(robot, pose, name, systems.timings[name], plain))
-                per_tick = systems.calls_per_tick[name]
-                notes[(robot, pose, name)] = (
-                    f"{per_tick:.2f} calls/tick" if per_tick else "not called"
-                )
+                notes[(robot, pose, name)] = _calls_note(systems, name)
             wall = sum(systems.timings[name].wall for name in SYSTEMS)
             cpu = sum(systems.timings[name].cpu for name in SYSTEMS)
             notes[(robot, pose, "systems_sum")] = (
@@ -191,6 +188,20 @@ def controller_bench(
         notes[(name, "", "scenario")] = _run_note(s)
     say("timing hook overhead")
     return ControllerBench(rows, poses, notes, measure_overhead())
+
+
+def _calls_note(systems, name: str) -> str:
+    """How often a system's callbacks ran: in total per tick, and the most
+    any one of them ran in a tick (above 1: something computed twice)."""
+    per_tick = systems.calls_per_tick[name]
+    if not per_tick:
+        return "not called"
+    count = systems.callbacks[name]
+    return (
+        f"{per_tick:.2f} calls/tick over {count} callback"
+        f"{'s' if count > 1 else ''}, each at most "
+        f"{systems.max_calls_per_callback[name]:.0f}/tick"
+    )
 
 
 def _run_note(s) -> str:

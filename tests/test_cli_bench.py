@@ -213,6 +213,11 @@ def test_measurement_functions_run_on_a_few_ticks():
         assert t.wall.shape == t.cpu.shape == (5,)
         assert np.all(t.wall > 0)
     assert systems.calls_per_tick["singularity_classifier"] == 2
+    # ... and no callback of any system runs twice in a tick.
+    assert systems.max_calls_per_callback == dict.fromkeys(
+        bench_controller.SYSTEMS, 1.0
+    )
+    assert systems.callbacks["singularity_classifier"] == 2
     assert np.all(systems.controller.wall > 0)
     plant = bench_controller.measure_plant_step("puma560", q, 5, 2)
     assert plant.wall.shape == (5,) and np.all(plant.wall > 0)

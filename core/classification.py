@@ -128,14 +128,19 @@ def group_singular_values(
     Returns:
         (indices sorted by decreasing sigma, holds a zero) per cluster.
     """
+    return _group(sigma, mask, params.degeneracy_gap, params.zero_tolerance)
+
+
+def _group(
+    sigma: np.ndarray, mask: np.ndarray, degeneracy_gap: float, zero_tolerance: float
+) -> list[tuple[list[int], bool]]:
+    """``group_singular_values`` with the two thresholds as numbers."""
     scale = max(float(sigma[0]), _TINY)
     indices = sorted((int(i) for i in np.flatnonzero(mask)), key=lambda i: sigma[i])
     clusters: list[list[int]] = []
-    zero = params.zero_tolerance * scale
+    zero = zero_tolerance * scale
     for i in indices:
-        if clusters and (
-            sigma[i] - sigma[clusters[-1][-1]] <= params.degeneracy_gap * scale
-        ):
+        if clusters and (sigma[i] - sigma[clusters[-1][-1]] <= degeneracy_gap * scale):
             clusters[-1].append(i)
         else:
             clusters.append([i])
@@ -350,23 +355,24 @@ def _assign_slots(
     return out
 
 
-def _finish(
-    f: _Found,
-    prev: SingularDirection | None,
-    slot: int,
-    J: np.ndarray,
-    H: np.ndarray,
-    Lambda_inv: np.ndarray,
-    zero: float,
-) -> SingularDirection:
-    """Aligns signs and evaluates sigma, lambda, d_s and grad sigma.
+@dataclasses.dataclass(eq=False)
+class _Aligned:
+    """A direction with its slot and signs aligned to last tick's, before
+    the one step that depends on the zero tolerance (``_finish``)."""
 
-    ``zero`` is the absolute zero tolerance (``zero_tolerance * sigma_1``).
-    """
+    found: _Found
+    slot: int
+    u: np.ndarray
+    v: np.ndarray
+    sigma: float  # u^T J v
+
+
+def _align(f: _Found, prev: SingularDirection | None, slot: int, J) -> _Aligned:
+    """Aligns the signs of ``(u, v)`` (module docstring, "Signs")."""
     u, v = f.u, f.v
     if f.unpaired:
-        # From a zero cluster: align each on its own; then, where J does pair
-        # them (a near-zero neighbour), flip u so that u^T J v = sigma >= 0.
+        # From a zero cluster: align each on its own (``_finish`` then flips
+        # u where J pairs them, see there).
         if prev is not None:
             su = 1.0 if u @ prev.u >= 0 else -1.0
             sv = 1.0 if v @ prev.v >= 0 else -1.0
@@ -374,9 +380,6 @@ def _finish(
             su = 1.0 if f.kind == TYPE1 else _canonical_sign(u)
             sv = _canonical_sign(v)
         u, v = su * u, sv * v
-        sigma = float(u @ J @ v)
-        if sigma < -zero:
-            u, sigma = -u, -sigma
     else:
         if prev is not None:
             dv = v @ prev.v
@@ -384,10 +387,35 @@ def _finish(
         else:
             s = _canonical_sign(v)
         u, v = s * u, s * v
-        sigma = float(u @ J @ v)
+    return _Aligned(f, slot, u, v, float(u @ J @ v))
+
+
+def _zero_decisions(aligned: Sequence[_Aligned], zero: float) -> tuple[bool, ...]:
+    """Everything ``_finish`` decides from ``zero``: per direction, whether u
+    flips and whether it is at zero. Two zero tolerances with the same
+    decisions give the same directions."""
+    out = []
+    for a in aligned:
+        out.append(a.found.unpaired and a.sigma < -zero)
+        out.append(abs(a.sigma) <= zero)
+    return tuple(out)
+
+
+def _finish(
+    a: _Aligned, H: np.ndarray, Lambda_inv: np.ndarray, zero: float
+) -> SingularDirection:
+    """Evaluates sigma, lambda, d_s and grad sigma of an aligned direction.
+
+    ``zero`` is the absolute zero tolerance (``zero_tolerance * sigma_1``):
+    a direction from a zero cluster whose u and v J does pair (a near-zero
+    neighbour) has its u flipped so that ``u^T J v = sigma >= 0``.
+    """
+    f, u, v, sigma = a.found, a.u, a.v, a.sigma
+    if f.unpaired and sigma < -zero:
+        u, sigma = -u, -sigma
     uH = contract_task(u, H)
     return SingularDirection(
-        slot=slot,
+        slot=a.slot,
         kind=f.kind,
         sigma=abs(sigma),
         lam=f.eig,
@@ -445,6 +473,28 @@ def _classify_singular(
     eig: np.ndarray,
 ) -> Classification:
     """``classify`` once ``singular_mask`` has found a singular direction."""
+    clusters = group_singular_values(sigma, mask, params)
+    aligned = _aligned_directions(
+        clusters, J, H, U, V, Lambda_inv, params, previous, eig
+    )
+    zero = params.zero_tolerance * max(float(sigma[0]), _TINY)
+    return _finished(aligned, H, sigma, Lambda_inv, lambda_dir, mask, params, eig, zero)
+
+
+def _aligned_directions(
+    clusters: list[tuple[list[int], bool]],
+    J: np.ndarray,
+    H: np.ndarray,
+    U: np.ndarray,
+    V: np.ndarray,
+    Lambda_inv: np.ndarray,
+    params: ClassifierParams,
+    previous: Sequence[SingularDirection],
+    eig: np.ndarray,
+) -> list[_Aligned]:
+    """The directions of the clusters, typed, in their slots, signs aligned:
+    all of the classification that does not depend on the zero tolerance
+    (nor on the gap, once the clusters are made)."""
     hints: dict = {TYPE1: [], TYPE2: []}
     for d in previous:
         hints[d.kind].append(d.v)
@@ -452,7 +502,7 @@ def _classify_singular(
     hints["pair"] = [d.v for d in sorted(previous, key=lambda d: abs(d.d_s))][:1]
     null = list(range(NUM_TASK_DIRECTIONS, V.shape[1]))  # ker J of a redundant arm
     found: list[_Found] = []
-    for cluster, has_zero in group_singular_values(sigma, mask, params):
+    for cluster, has_zero in clusters:
         if has_zero:
             new = _classify_cluster(
                 H, U[:, cluster], V[:, cluster + null], params, hints
@@ -474,12 +524,26 @@ def _classify_singular(
         for rank, k in enumerate(order):
             new[k].eig = cluster_eigs[min(rank, len(cluster_eigs) - 1)]
         found += new
-    zero = params.zero_tolerance * max(float(sigma[0]), _TINY)
-    directions = []
+    aligned = []
     for f, prev, slot in _assign_slots(found, previous):
         if prev is not None and not f.degenerate and f.kind != prev.kind:
             f.kind = _kind_with_hysteresis(f, prev, H, params)
-        directions.append(_finish(f, prev, slot, J, H, Lambda_inv, zero))
+        aligned.append(_align(f, prev, slot, J))
+    return aligned
+
+
+def _finished(
+    aligned: Sequence[_Aligned],
+    H: np.ndarray,
+    sigma: np.ndarray,
+    Lambda_inv: np.ndarray,
+    lambda_dir: np.ndarray,
+    mask: np.ndarray,
+    params: ClassifierParams,
+    eig: np.ndarray,
+    zero: float,
+) -> Classification:
+    directions = [_finish(a, H, Lambda_inv, zero) for a in aligned]
     directions.sort(key=lambda d: d.slot)
     return Classification(
         sigma, lambda_dir, mask, tuple(directions), params.lambda_min, eig
@@ -495,20 +559,116 @@ def classify_quantities(
     ``RobotQuantities`` computes on first use, so a regular tick does not pay
     for the Hessian.
     """
-    eig = rq.eigenvalues
-    mask = singular_mask(eig, params, previous)
-    if not mask.any():
-        return Classification(rq.sigma, rq.lambda_dir, mask, (), params.lambda_min, eig)
-    return _classify_singular(
-        mask,
-        rq.J,
-        rq.H,
-        rq.U,
-        rq.sigma,
-        rq.V,
-        rq.Lambda_inv,
-        rq.lambda_dir,
-        params,
-        previous,
-        eig,
+    return TickClassifications(rq, params).classify(
+        params.degeneracy_gap, params.zero_tolerance, previous
     )
+
+
+_SCALARS = ("sigma", "lam", "d_s", "lam_dir")
+_VECTORS = ("u", "v", "grad_sigma")
+
+
+def _same_directions(
+    a: Sequence[SingularDirection], b: Sequence[SingularDirection]
+) -> bool:
+    """Whether two tuples of directions are the same objects or equal
+    bitwise in every field (a classification from either is the same)."""
+    if a is b:
+        return True
+    if len(a) != len(b):
+        return False
+    for x, y in zip(a, b, strict=True):
+        if x is y:
+            continue
+        if (x.slot, x.kind, x.degenerate, x.at_zero) != (
+            y.slot,
+            y.kind,
+            y.degenerate,
+            y.at_zero,
+        ):
+            return False
+        scalars_x = np.array([getattr(x, f) for f in _SCALARS])
+        scalars_y = np.array([getattr(y, f) for f in _SCALARS])
+        if scalars_x.tobytes() != scalars_y.tobytes():
+            return False
+        for f in _VECTORS:
+            u, w = getattr(x, f), getattr(y, f)
+            if u.shape != w.shape or u.tobytes() != w.tobytes():
+                return False
+    return True
+
+
+@dataclasses.dataclass(eq=False)
+class _Stage:
+    """The part of a classification that ``TickClassifications`` shares."""
+
+    previous: Sequence[SingularDirection]
+    mask: np.ndarray
+    clusters: list[tuple[list[int], bool]]
+    aligned: list[_Aligned]
+    results: dict[tuple[bool, ...], Classification]  # by ``_zero_decisions``
+
+
+class TickClassifications:
+    """``classify_quantities`` of one tick's quantities ``rq`` under
+    ``params`` with any ``(degeneracy_gap, zero_tolerance)`` in place of
+    theirs (the corners of ``core.classification_blend``), each answer the
+    same as ``classify_quantities`` gives, but the work done once where it
+    is the same: the two thresholds only make the clusters and decide, per
+    direction, the zero-cluster sign flip and ``at_zero``
+    (``_zero_decisions``). So a classification with the same previous
+    directions (the same objects, or bitwise equal ones:
+    ``_same_directions``) and the same clusters reuses the typed,
+    slotted and aligned directions of an earlier one, and with the same zero
+    decisions too, its answer (the same ``Classification`` object, which is
+    read-only).
+    """
+
+    def __init__(self, rq, params: ClassifierParams):
+        self._rq = rq
+        self._params = params
+        self._stages: list[_Stage] = []
+
+    def classify(
+        self,
+        degeneracy_gap: float,
+        zero_tolerance: float,
+        previous: Sequence[SingularDirection] = (),
+    ) -> Classification:
+        rq, params = self._rq, self._params
+        eig = rq.eigenvalues
+        mask = singular_mask(eig, params, previous)
+        if not mask.any():
+            return Classification(
+                rq.sigma, rq.lambda_dir, mask, (), params.lambda_min, eig
+            )
+        sigma = rq.sigma
+        clusters = _group(sigma, mask, degeneracy_gap, zero_tolerance)
+        for stage in self._stages:
+            if stage.clusters == clusters and _same_directions(
+                stage.previous, previous
+            ):
+                break
+        else:
+            aligned = _aligned_directions(
+                clusters, rq.J, rq.H, rq.U, rq.V, rq.Lambda_inv, params, previous, eig
+            )
+            stage = _Stage(previous, mask, clusters, aligned, {})
+            self._stages.append(stage)
+        zero = zero_tolerance * max(float(sigma[0]), _TINY)
+        decisions = _zero_decisions(stage.aligned, zero)
+        c = stage.results.get(decisions)
+        if c is None:
+            c = _finished(
+                stage.aligned,
+                rq.H,
+                sigma,
+                rq.Lambda_inv,
+                rq.lambda_dir,
+                stage.mask,
+                params,
+                eig,
+                zero,
+            )
+            stage.results[decisions] = c
+        return c

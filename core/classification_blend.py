@@ -30,7 +30,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from singularity_osc.core.blending import blend
-from singularity_osc.core.classification import ClassifierParams, classify_quantities
+from singularity_osc.core.classification import (
+    ClassifierParams,
+    TickClassifications,
+)
 from singularity_osc.core.singular_directions import (
     NUM_TASK_DIRECTIONS,
     Classification,
@@ -44,19 +47,22 @@ CORNERS = ((0, 0), (1, 0), (0, 1), (1, 1))
 _TINY = float(np.finfo(float).tiny)
 
 
-def corner_params(params: ClassifierParams, corner: tuple[int, int]):
-    """The ``ClassifierParams`` of one corner: the wide gap and / or the wide
-    zero tolerance in place of the narrow ones."""
+def corner_tolerances(
+    params: ClassifierParams, corner: tuple[int, int]
+) -> tuple[float, float]:
+    """``(degeneracy_gap, zero_tolerance)`` of one corner: the wide gap and /
+    or the wide zero tolerance in place of the narrow ones."""
     wide_gap, wide_zero = corner
-    return dataclasses.replace(
-        params,
-        degeneracy_gap=(
-            params.wide_degeneracy_gap if wide_gap else params.degeneracy_gap
-        ),
-        zero_tolerance=(
-            params.wide_zero_tolerance if wide_zero else params.zero_tolerance
-        ),
+    return (
+        params.wide_degeneracy_gap if wide_gap else params.degeneracy_gap,
+        params.wide_zero_tolerance if wide_zero else params.zero_tolerance,
     )
+
+
+def corner_params(params: ClassifierParams, corner: tuple[int, int]):
+    """The ``ClassifierParams`` of one corner (``corner_tolerances``)."""
+    gap, zero = corner_tolerances(params, corner)
+    return dataclasses.replace(params, degeneracy_gap=gap, zero_tolerance=zero)
 
 
 def _band_weight(values: np.ndarray, band: tuple[float, float], beta: float) -> float:
@@ -220,24 +226,51 @@ class ClassifierMemory:
         return self
 
 
+@dataclasses.dataclass(eq=False)
+class _CornerParts:
+    """What a corner computes from its classification alone."""
+
+    classification: Classification  # kept alive while its id is a key
+    type1_shares: np.ndarray
+    weights: np.ndarray
+    order: np.ndarray
+    split: TaskSplit | None = None  # made when a corner with a share needs it
+
+
 def _corner(
-    key, c: Classification, share: float, rq, params, weights: np.ndarray
+    key, c: Classification, share: float, rq, params, weights: np.ndarray, done=None
 ) -> Corner:
+    """The corner of classification ``c``. ``done``: a dict in which the
+    corners of one tick share what they compute from the same ``c`` (the
+    same object: ``TickClassifications`` hands out one where corners agree);
+    its arrays, as the classification, are read-only by contract."""
     dirs = c.directions
+    parts = None if done is None else done.get(id(c))
+    if parts is None:
+        parts = _CornerParts(
+            c,
+            np.array([type1_share(d.d_s, params) for d in dirs]),
+            np.array([weight_of(weights, c.eigenvalues, d.lam) for d in dirs]),
+            np.array(
+                sorted(range(len(dirs)), key=lambda k: (-dirs[k].sigma, dirs[k].slot)),
+                dtype=int,
+            ),
+        )
+        if done is not None:
+            done[id(c)] = parts
     split = None
     if dirs and share > 0.0:
-        split = task_split(c, rq.U, rq.J, rq.A_inv, rq.Lambda_inv)
+        if parts.split is None:
+            parts.split = task_split(c, rq.U, rq.J, rq.A_inv, rq.Lambda_inv)
+        split = parts.split
     return Corner(
         key=key,
         classification=c,
         share=float(share),
         split=split,
-        type1_shares=np.array([type1_share(d.d_s, params) for d in dirs]),
-        weights=np.array([weight_of(weights, c.eigenvalues, d.lam) for d in dirs]),
-        order=np.array(
-            sorted(range(len(dirs)), key=lambda k: (-dirs[k].sigma, dirs[k].slot)),
-            dtype=int,
-        ),
+        type1_shares=parts.type1_shares,
+        weights=parts.weights,
+        order=parts.order,
     )
 
 
@@ -249,7 +282,8 @@ def classify_tick(
     dt: float,
 ) -> TickClassification:
     """Classifies one tick (``core.classification.classify_quantities`` per
-    corner), with the strategy weights of ``core.strategy_weights``.
+    corner, through ``TickClassifications``, which shares the corners'
+    work), with the strategy weights of ``core.strategy_weights``.
 
     Args:
         rq: the tick's ``RobotQuantities``.
@@ -259,7 +293,10 @@ def classify_tick(
             ``ClassifierMemory.empty()`` at the first tick).
         dt: [s] the control period.
     """
-    narrow = classify_quantities(rq, params, memory.directions[0])
+    classifications = TickClassifications(rq, params)
+    narrow = classifications.classify(
+        *corner_tolerances(params, CORNERS[0]), memory.directions[0]
+    )
     count = int(np.count_nonzero(narrow.singular_mask))
     weights = rank_weights(
         narrow.eigenvalues,
@@ -278,10 +315,12 @@ def classify_tick(
         ):
             # Classified even at share 0, so that its memory (slots, signs,
             # warm starts) is continuous when its share rises.
-            c = classify_quantities(rq, corner_params(params, key), previous)
+            c = classifications.classify(*corner_tolerances(params, key), previous)
             classified.append((key, c, share))
+    done: dict = {}
     corners = tuple(
-        _corner(key, c, share, rq, params, weights) for key, c, share in classified
+        _corner(key, c, share, rq, params, weights, done)
+        for key, c, share in classified
     )
     primary = max(range(len(corners)), key=lambda i: corners[i].share)
     return TickClassification(

@@ -395,3 +395,62 @@ def test_the_empty_memory_and_a_regular_tick_s_memory():
     )
     assert tick.memory().directions == ((),) * len(CORNERS)
     assert np.all(np.isnan(tick.memory().rank_weights))
+
+
+# ------------------------------------------- corners' shared work, unchanged
+
+
+def _same_direction(a, b):
+    assert (a.slot, a.kind, a.degenerate, a.at_zero) == (
+        b.slot,
+        b.kind,
+        b.degenerate,
+        b.at_zero,
+    )
+    assert (a.sigma, a.lam, a.d_s, a.lam_dir) == (b.sigma, b.lam, b.d_s, b.lam_dir)
+    for field in ("u", "v", "grad_sigma"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+@pytest.mark.parametrize(
+    "name, q0, joint, step",
+    [
+        # From the PUMA's double zero along q5: the zero cluster splits and
+        # sigma_min crosses both zero tolerances, so the corners disagree.
+        ("puma560", PUMA_POSES["elbow_wrist_double"], 4, 2e-4),
+        # From the campaign's near cluster along q3: the gap crosses its band.
+        ("puma560", TICK_CASES["puma_cluster"][1], 2, 2e-4),
+        # The Panda from the axes-1-3-7 start along q4.
+        ("panda", Q_AXES137, 3, 2e-3),
+    ],
+)
+def test_shared_corner_work_gives_each_corner_its_own_classification(
+    name, q0, joint, step
+):
+    # TickClassifications shares work between corners; each corner's answer
+    # must be exactly (bitwise) what classify_quantities gives it alone with
+    # that corner's memory, whether the corners agree (shared objects) or not.
+    params = params_of(name)
+    memory = ClassifierMemory.empty()
+    shared = distinct = 0
+    for k in range(60):
+        q = np.array(q0, dtype=float)
+        q[joint] += k * step
+        rq = quantities(name, q)
+        tick = classify_tick(rq, params, WP, memory, DT)
+        if len(tick.corners) == len(CORNERS):
+            ids = {id(c.classification) for c in tick.corners}
+            shared += len(ids) < len(CORNERS)
+            distinct += len(ids) > 1
+        for corner, previous in zip(tick.corners, memory.directions, strict=False):
+            alone = classify_quantities(rq, corner_params(params, corner.key), previous)
+            np.testing.assert_array_equal(
+                corner.classification.singular_mask, alone.singular_mask
+            )
+            assert len(corner.directions) == len(alone.directions)
+            for a, b in zip(corner.directions, alone.directions, strict=True):
+                _same_direction(a, b)
+        memory = tick.memory()
+    assert shared > 0
+    if name == "puma560":
+        assert distinct > 0

@@ -135,16 +135,19 @@ def _group(
     sigma: np.ndarray, mask: np.ndarray, degeneracy_gap: float, zero_tolerance: float
 ) -> list[tuple[list[int], bool]]:
     """``group_singular_values`` with the two thresholds as numbers."""
-    scale = max(float(sigma[0]), _TINY)
-    indices = sorted((int(i) for i in np.flatnonzero(mask)), key=lambda i: sigma[i])
+    # On Python floats: the same double arithmetic as numpy's scalars, cheaper.
+    s = sigma.tolist()
+    scale = max(s[0], _TINY)
+    indices = sorted(np.flatnonzero(mask).tolist(), key=s.__getitem__)
     clusters: list[list[int]] = []
     zero = zero_tolerance * scale
+    gap = degeneracy_gap * scale
     for i in indices:
-        if clusters and (sigma[i] - sigma[clusters[-1][-1]] <= degeneracy_gap * scale):
+        if clusters and (s[i] - s[clusters[-1][-1]] <= gap):
             clusters[-1].append(i)
         else:
             clusters.append([i])
-    return [(sorted(c, key=lambda i: -sigma[i]), sigma[c[0]] <= zero) for c in clusters]
+    return [(sorted(c, key=lambda i: -s[i]), s[c[0]] <= zero) for c in clusters]
 
 
 @dataclasses.dataclass
@@ -331,7 +334,12 @@ def _assign_slots(
 ) -> list[tuple[_Found, SingularDirection | None, int]]:
     """Greedy matching of new directions to last tick's slots."""
     pairs = []
-    if previous:
+    if len(found) == 1 and len(previous) == 1:
+        # One and one (the common case): the same score and test as below.
+        f, p = found[0], previous[0]
+        if not abs(f.u @ p.u) + abs(f.v @ p.v) < 0.5:
+            pairs.append((0, 0))
+    elif previous:
         scores = np.array(
             [[abs(f.u @ p.u) + abs(f.v @ p.v) for p in previous] for f in found]
         ).reshape(len(found), len(previous))
@@ -628,6 +636,7 @@ class TickClassifications:
         self._rq = rq
         self._params = params
         self._stages: list[_Stage] = []
+        self._masks: dict[int, np.ndarray] = {}
 
     def classify(
         self,
@@ -637,7 +646,10 @@ class TickClassifications:
     ) -> Classification:
         rq, params = self._rq, self._params
         eig = rq.eigenvalues
-        mask = singular_mask(eig, params, previous)
+        # The mask depends on the previous directions only by their count.
+        mask = self._masks.get(len(previous))
+        if mask is None:
+            mask = self._masks[len(previous)] = singular_mask(eig, params, previous)
         if not mask.any():
             return Classification(
                 rq.sigma, rq.lambda_dir, mask, (), params.lambda_min, eig

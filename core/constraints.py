@@ -39,6 +39,21 @@ general one, solved by the dual active-set method of Goldfarb and Idnani,
 where the bounds and the torque limits have no common point (a joint too
 fast to brake within its torque), the torque rows are dropped and the
 torque is clipped afterwards, and the tick is reported.
+
+The actuators' torque rate is a constraint of the same kind: with the torque
+of the last tick, each joint's torque row is narrowed to that torque plus or
+minus ``rate_fraction`` of its largest step per tick (Franka's controller
+aborts above 1 N m per 1 ms tick). The acceleration chosen is then the one
+closest to the task's, in the task metric, that the actuators reach within
+one tick, instead of the task's clamped joint by joint afterwards (the rate
+limiter at the output, ``core.rate_limit``, which then has nothing to clamp).
+The law's own roughness is not hidden by it: the ticks where a rate row is
+active are reported (``ConstraintResult.rate_active``), and the law's torque
+before this layer is logged. Where the rate rows and the bounds have no
+common point (a joint must brake faster than its rate allows), the rate
+stays and the bounds give (they lie inside the limits, by
+``velocity_fraction`` and ``position_margin``; the rate has no margin on the
+robot): the bounds are softened with a heavy slack for that tick.
 """
 
 # No ``from __future__ import annotations``: the parameter dataclasses are
@@ -70,6 +85,9 @@ class JointLimitParams:
         task_weight_rotation: [m^2] weight of the rotational task rows in W
             (translation rows weigh 1).
         regularization: eps in ``M = J^T W J + eps A + eps_tau A^T A``.
+        rate_fraction: the torque rate rows allow this fraction of each
+            joint's largest torque step per tick (the margin keeps the rate
+            limiter at the output, which allows the whole step, idle).
         torque_regularization: eps_tau: charges the torque change ``A Delta``
             itself (a correction of 10 N m costs as much as 1 m/s^2 of task
             acceleration at 0.01). Kept tiny: at 0.1 it biased the steady
@@ -86,11 +104,13 @@ class JointLimitParams:
     task_weight_rotation: float = 0.1
     regularization: float = 1e-2
     torque_regularization: float = 1e-4
+    rate_fraction: float = 0.9
 
     def __post_init__(self):
         require_positive_fields(self)
-        if self.velocity_fraction > 1:
-            raise ValueError("JointLimitParams.velocity_fraction must be <= 1")
+        for name in ("velocity_fraction", "rate_fraction"):
+            if getattr(self, name) > 1:
+                raise ValueError(f"JointLimitParams.{name} must be <= 1")
 
 
 def braking_speed_cap(d, a_b: float, T_b: float):
@@ -278,7 +298,10 @@ def dual_qp(
             s[active] = np.inf
         p = int(np.argmin(s))
         if s[p] >= -1e-10:
-            return x, active, True
+            # The active rows too (an ill-conditioned active set can miss
+            # them): a point that breaks one is no solution.
+            worst = float(np.min((C @ x - b) / scale))
+            return x, active, worst >= -1e-8
         n_p = C[p]
         u_plus = np.append(u, 0.0)
         while True:
@@ -288,6 +311,8 @@ def dual_qp(
                 S = N.T @ GN
                 N_star = np.linalg.solve(S, GN.T)  # (N^T G^-1 N)^-1 N^T G^-1
                 z = G_inv @ n_p - GN @ (N_star @ n_p)
+                if len(active) >= len(x):  # no direction left: z is round-off
+                    z = np.zeros(len(x))
                 r = N_star @ n_p
             else:
                 z = G_inv @ n_p
@@ -301,9 +326,11 @@ def dual_qp(
                     if tj < t1:
                         t1, k = tj, j
             zn = float(z @ n_p)
-            t2 = (
-                -float(n_p @ x - b[p]) / zn if zn > 1e-12 * float(n_p @ n_p) else np.inf
-            )
+            # n_p in the span of the active normals leaves z at round-off
+            # (measured: 7 active rows in 6 joints, all torques at their
+            # rate bound): compare with the step it would take alone.
+            alone = float(n_p @ G_inv @ n_p)
+            t2 = -float(n_p @ x - b[p]) / zn if zn > 1e-9 * alone else np.inf
             t = min(t1, t2)
             if not np.isfinite(t):
                 return x, active, False  # infeasible
@@ -333,10 +360,15 @@ class ConstraintResult:
         qdd: [rad/s^2] (n) the constrained joint acceleration.
         active: (n) -1 / 0 / +1 per joint (lower bound / free / upper bound).
         position_active: (n) bool, the active bound is a position bound.
-        torque_active: (n) bool, the joint's torque limit is active.
-        feasible: False when the bounds and torque limits had no common
+        torque_active: (n) bool, the joint's torque row is active (its limit
+            or its rate).
+        rate_active: (n) bool, the joint's torque row is active and set by
+            the torque rate (it binds before the torque limit).
+        feasible: False when the bounds and the torque limits had no common
             point (then the torque rows were dropped and the torque is
             clipped afterwards).
+        bounds_relaxed: True when the rate rows left no acceleration inside
+            the bounds, which were then softened (``_relaxed_bounds_qp``).
         bounds: the ``JointBounds``.
     """
 
@@ -346,6 +378,37 @@ class ConstraintResult:
     torque_active: np.ndarray
     feasible: bool
     bounds: JointBounds
+    rate_active: np.ndarray | None = None
+    bounds_relaxed: bool = False
+
+    def __post_init__(self):
+        if self.rate_active is None:
+            self.rate_active = np.zeros(len(self.qdd), dtype=bool)
+
+
+def torque_rows(
+    torque_limit: np.ndarray,
+    torque_previous: np.ndarray | None,
+    torque_step: np.ndarray | None,
+    rate_fraction: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The torque box ``lo <= tau <= hi``: the limits, narrowed to the last
+    tick's torque +- ``rate_fraction`` times ``torque_step`` when both are
+    given. Returns (lo, hi, rate_lo, rate_hi): the last two are the joints
+    whose side is set by the rate."""
+    hi = np.asarray(torque_limit, dtype=float)
+    lo = -hi
+    if torque_previous is None or torque_step is None:
+        none = np.zeros(len(hi), dtype=bool)
+        return lo, hi, none, none
+    step = rate_fraction * np.asarray(torque_step, dtype=float)
+    rate_lo = torque_previous - step
+    rate_hi = torque_previous + step
+    # A last torque outside the limits (not one this layer gave) must not
+    # make the box empty: the limit side then wins.
+    new_lo = np.minimum(np.maximum(lo, rate_lo), hi)
+    new_hi = np.maximum(np.minimum(hi, rate_hi), lo)
+    return new_lo, new_hi, rate_lo > lo, rate_hi < hi
 
 
 def constrained_acceleration(
@@ -360,46 +423,102 @@ def constrained_acceleration(
     params: JointLimitParams,
     bias: np.ndarray | None = None,
     torque_limit: np.ndarray | None = None,
+    torque_previous: np.ndarray | None = None,
+    torque_step: np.ndarray | None = None,
 ) -> ConstraintResult:
     """The joint-limit constraint tasks applied to the desired ``qdd_0``.
 
     With ``bias`` (= b + g) and ``torque_limit``, the torque limits
     ``|A qdd + bias| <= torque_limit`` are constraints of the same QP, so the
-    acceleration chosen is one the actuators can produce.
+    acceleration chosen is one the actuators can produce; with
+    ``torque_previous`` (the torque applied at the last tick) and
+    ``torque_step`` (the largest change per tick, per joint [N m]) as well,
+    each torque row is narrowed to the torque rate (``torque_rows``). Where
+    the rate rows and the bounds have no common point, the bounds are
+    softened (``bounds_relaxed``); without rate rows, the torque rows are
+    dropped (``feasible`` False).
     """
     n = len(qdd_0)
     bounds = joint_acceleration_bounds(q, qd, q_lower, q_upper, v_limit, params)
     lo, hi = bounds.lo, bounds.hi
     use_torque = bias is not None and torque_limit is not None
-    inside = np.all(qdd_0 >= lo) and np.all(qdd_0 <= hi)
-    if inside and use_torque:
-        tau = A @ qdd_0 + bias
-        inside = bool(np.all(np.abs(tau) <= torque_limit))
     zeros = np.zeros(n, dtype=bool)
+    inside = np.all(qdd_0 >= lo) and np.all(qdd_0 <= hi)
+    if use_torque:
+        tau_lo, tau_hi, rate_lo, rate_hi = torque_rows(
+            torque_limit, torque_previous, torque_step, params.rate_fraction
+        )
+        if inside:
+            tau = A @ qdd_0 + bias
+            inside = bool(np.all((tau >= tau_lo) & (tau <= tau_hi)))
     if inside:
         return ConstraintResult(
             qdd_0.copy(), np.zeros(n, dtype=int), zeros, zeros, True, bounds
         )
     M = task_metric(J, A, params)
-    eye = np.eye(n)
-    feasible = True
-    torque_active = zeros
+    feasible = not use_torque
+    relaxed = False
+    torque_active = rate_active = zeros
     if use_torque:
+        eye = np.eye(n)
         C = np.vstack([eye, -eye, -A, A])
-        b_ = np.concatenate([lo, -hi, bias - torque_limit, -torque_limit - bias])
+        b_ = np.concatenate([lo, -hi, bias - tau_hi, tau_lo - bias])
         qdd, act, feasible = dual_qp(M, qdd_0, C, b_)
+        if not feasible and (rate_lo.any() or rate_hi.any()):
+            qdd, act, feasible = _relaxed_bounds_qp(M, qdd_0, C, b_)
+            relaxed = feasible
         if feasible:
             act = np.array(act, dtype=int)
             active = np.zeros(n, dtype=int)
             active[act[act < n]] = -1
             active[act[(act >= n) & (act < 2 * n)] - n] = 1
+            upper = act[(act >= 2 * n) & (act < 3 * n)] - 2 * n
+            lower = act[act >= 3 * n] - 3 * n
             torque_active = np.zeros(n, dtype=bool)
-            torque_active[act[act >= 2 * n] % n] = True
+            torque_active[upper] = True
+            torque_active[lower] = True
+            rate_active = np.zeros(n, dtype=bool)
+            rate_active[upper] = rate_hi[upper]
+            rate_active[lower] = rate_lo[lower]
     if not use_torque or not feasible:
         qdd, active = box_qp(M, qdd_0, lo, hi)
+        torque_active = rate_active = zeros
     position_active = ((active > 0) & bounds.position_binding_hi) | (
         (active < 0) & bounds.position_binding_lo
     )
     return ConstraintResult(
-        qdd, active, position_active, torque_active, feasible, bounds
+        qdd,
+        active,
+        position_active,
+        torque_active,
+        feasible,
+        bounds,
+        rate_active,
+        relaxed,
     )
+
+
+# The weight of a bound's violation against the task metric when the rate
+# rows leave no acceleration inside the bounds (``_relaxed_bounds_qp``).
+_RELAXED_WEIGHT = 1e6
+
+
+def _relaxed_bounds_qp(M, qdd_0, C, b_):
+    """The QP of ``constrained_acceleration`` with the acceleration bounds
+    (the first 2n rows of ``C x >= b_``) softened by a slack ``s`` charged
+    ``_RELAXED_WEIGHT`` times M's scale, and the torque rows kept hard:
+    always feasible while the torque box is not empty. Used where a joint
+    must brake faster than its torque rate allows: the velocity and
+    position bounds sit inside the limits (``velocity_fraction``,
+    ``position_margin``), the rate has no such margin on the robot."""
+    n = len(qdd_0)
+    rho = _RELAXED_WEIGHT * float(np.trace(M)) / n
+    G = np.zeros((2 * n, 2 * n))
+    G[:n, :n] = M
+    G[n:, n:] = rho * np.eye(n)
+    eye = np.eye(n)
+    slack = np.vstack([eye, eye, np.zeros((2 * n, n))])
+    z, act, feasible = dual_qp(
+        G, np.concatenate([qdd_0, np.zeros(n)]), np.hstack([C, slack]), b_
+    )
+    return z[:n], act, feasible

@@ -129,6 +129,7 @@ COMMON_OUTPUTS = (
     "torque_saturated",
     "joint_limit_active",
     "position_limit_active",
+    "rate_limit_active",
     "robot_quantities",
     "singular_values",
     "lambda_per_direction",
@@ -233,6 +234,8 @@ def _build(plant, info: RobotInfo, variant, params: ControllerParams, q_nominal)
             info.v_limit,
             info.torque_limit,
             params.joint_limits,
+            torque_rate=info.torque_rate_limit,
+            control_period=dt,
         ),
     )
     limiter = b.AddNamedSystem(
@@ -243,6 +246,10 @@ def _build(plant, info: RobotInfo, variant, params: ControllerParams, q_nominal)
     for name in ("desired_pose", "desired_velocity", "desired_acceleration"):
         b.ExportInput(task.GetInputPort(name), name)
     b.ExportInput(limiter.get_input_port_applied_actuation(), "applied_actuation")
+    b.ConnectToSame(
+        limiter.get_input_port_applied_actuation(),
+        limits.get_input_port_applied_actuation(),
+    )
     for system in (task, torque, limits):
         b.Connect(rq, system.get_input_port_robot_quantities())
 
@@ -288,6 +295,7 @@ def _build(plant, info: RobotInfo, variant, params: ControllerParams, q_nominal)
         "torque_saturated": limits.get_output_port_torque_saturated(),
         "joint_limit_active": limits.get_output_port_joint_limit_active(),
         "position_limit_active": limits.get_output_port_position_limit_active(),
+        "rate_limit_active": limits.get_output_port_rate_limit_active(),
         "robot_quantities": rq,
         "singular_values": model.get_output_port_singular_values(),
         "lambda_per_direction": model.get_output_port_lambda_per_direction(),

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, LeafSystem, ValueProducer
+from pydrake.systems.framework import Context, LeafSystem, State, ValueProducer
 
 from singularity_osc.core.constraints import JointLimitParams, constrained_acceleration
-from singularity_osc.core.validation import require_positive_vector
+from singularity_osc.core.conventions import CONTROL_PERIOD
+from singularity_osc.core.validation import require_positive, require_positive_vector
 from singularity_osc.systems.validation import eval_finite, eval_robot_quantities
 
 
@@ -30,17 +31,29 @@ class JointLimits(LeafSystem):
     have no common point, the torque is clipped to the limits and
     ``torque_saturated`` says so.
 
+    With ``torque_rate``, each joint's torque must also stay within
+    ``JointLimitParams.rate_fraction`` of its largest step per tick of the
+    torque applied at the last tick (the actuators' rate, as Franka's
+    controller enforces it), a constraint of the same QP: the task is slowed
+    as little as the rate allows, rather than clamped joint by joint at the
+    output. ``rate_limit_active`` reports every tick where it binds; where it
+    has no common point with the bounds (a joint that must brake faster than
+    the rate allows), the rate holds and the velocity and position bounds
+    give for that tick (they lie inside the limits; ``core.constraints``).
+
     .. pydrake_system::
 
         name: JointLimits
         input_ports:
         - robot_quantities
         - torque_command
+        - applied_actuation (optional)
         output_ports:
         - torque_command
         - torque_saturated
         - joint_limit_active
         - position_limit_active
+        - rate_limit_active
 
     Ports:
         robot_quantities: abstract ``RobotQuantities`` (q, v, J, A, b, g).
@@ -53,14 +66,27 @@ class JointLimits(LeafSystem):
             acceleration bound is active.
         position_limit_active: (n) 1.0 where the active bound comes from a
             position limit (the joint is braking toward it).
+        applied_actuation: (n) [N m] the torque applied at the last tick (a
+            discrete ``MultibodyPlant``'s ``get_net_actuation_output_port()``,
+            as ``TorqueRateLimiter`` reads it); unconnected, this system's
+            own output of the last tick. Read only with ``torque_rate``.
+        rate_limit_active: (n) 1.0 for each joint whose torque the rate row
+            holds at this tick (always 0 without ``torque_rate``).
 
-    Stateless; every output has direct feedthrough from both inputs.
+    Every output has direct feedthrough from the inputs. Without
+    ``torque_rate`` the system is stateless; with it, its state is whether
+    the first tick is past (the first tick has no rate row: there is no last
+    torque) and its last output, set by a periodic unrestricted update at
+    ``control_period`` (the phase of the other controller systems).
 
     Args:
         q_lower, q_upper: [rad] (n) position limits.
         v_limit: [rad/s] (n) velocity limits.
         torque_limit: [N m] (n) effort limits.
         params: ``JointLimitParams``.
+        torque_rate: [N m/s] (n) the actuators' torque rate limit
+            (``RobotInfo.torque_rate_limit``), or None for no rate rows.
+        control_period: [s] the tick (with ``torque_rate``).
     """
 
     def __init__(
@@ -70,6 +96,8 @@ class JointLimits(LeafSystem):
         v_limit,
         torque_limit,
         params: JointLimitParams | None = None,
+        torque_rate=None,
+        control_period: float = CONTROL_PERIOD,
     ):
         super().__init__()
         self._params = params if params is not None else JointLimitParams()
@@ -94,19 +122,35 @@ class JointLimits(LeafSystem):
                 "JointLimits: each joint's range must exceed twice "
                 "JointLimitParams.position_margin"
             )
+        self._step = None
+        if torque_rate is not None:
+            rate = require_positive_vector(
+                "JointLimits", "torque_rate [N m/s]", torque_rate, n
+            )
+            require_positive("JointLimits", "control_period", control_period)
+            self._step = rate * control_period
         self._robot_quantities = self.DeclareAbstractInputPort(
             "robot_quantities", AbstractValue.Make(object())
         )
         self._command = self.DeclareVectorInputPort("torque_command", n)
+        self._applied = self.DeclareVectorInputPort("applied_actuation", n)
+        prerequisites = {self._robot_quantities.ticket(), self._command.ticket()}
+        if self._step is not None:
+            # [started, last output (n)]
+            self._last = self.DeclareDiscreteState(1 + n)
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                control_period, 0.0, self._update
+            )
+            prerequisites |= {
+                self._applied.ticket(),
+                self.discrete_state_ticket(self._last),
+            }
         self._result = self.DeclareCacheEntry(
             "constrained",
             ValueProducer(
                 allocate=AbstractValue.Make(object()).Clone, calc=self._calc_result
             ),
-            prerequisites_of_calc={
-                self._robot_quantities.ticket(),
-                self._command.ticket(),
-            },
+            prerequisites_of_calc=prerequisites,
         )
         from_result = {self._result.ticket()}
         outputs = (
@@ -114,6 +158,7 @@ class JointLimits(LeafSystem):
             ("torque_saturated", 1, 1),
             ("joint_limit_active", n, 2),
             ("position_limit_active", n, 3),
+            ("rate_limit_active", n, 4),
         )
         self._outputs = {
             name: self.DeclareVectorOutputPort(
@@ -147,6 +192,23 @@ class JointLimits(LeafSystem):
     def get_output_port_position_limit_active(self):
         return self._outputs["position_limit_active"]
 
+    def get_output_port_rate_limit_active(self):
+        return self._outputs["rate_limit_active"]
+
+    def get_input_port_applied_actuation(self):
+        return self._applied
+
+    def _last_torque(self, context: Context):
+        """The torque applied at the last tick, or None (no rate rows)."""
+        if self._step is None:
+            return None
+        state = context.get_discrete_state(self._last).value()
+        if self._applied.HasValue(context):
+            applied = eval_finite(self._applied, context)
+        else:
+            applied = state[1:]
+        return applied if state[0] >= 0.5 else None
+
     def _calc_result(self, context: Context, value: AbstractValue) -> None:
         rq = eval_robot_quantities(self._robot_quantities, context, self._n)
         tau_0 = eval_finite(self._command, context)
@@ -163,6 +225,8 @@ class JointLimits(LeafSystem):
             self._params,
             bias=bias,
             torque_limit=self._torque_limit,
+            torque_previous=self._last_torque(context),
+            torque_step=self._step,
         )
         if result.feasible and not np.any(result.active | result.torque_active):
             tau = tau_0  # inside every bound: unchanged
@@ -178,5 +242,12 @@ class JointLimits(LeafSystem):
                 np.array([float(saturated)]),
                 result.active.astype(float),
                 result.position_active.astype(float),
+                result.rate_active.astype(float),
             )
         )
+
+    def _update(self, context: Context, state: State) -> None:
+        x = np.empty(1 + self._n)
+        x[0] = 1.0
+        x[1:] = self._result.Eval(context)[0]
+        state.get_mutable_discrete_state(self._last).SetFromVector(x)

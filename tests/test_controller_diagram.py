@@ -64,6 +64,7 @@ PER_JOINT = (
     "rate_limited",
     "joint_limit_active",
     "position_limit_active",
+    "rate_limit_active",
     "applied_actuation",
 )
 

@@ -157,6 +157,20 @@ COLUMNS: tuple[Column, ...] = (
         "d",
     ),
     Column(
+        "rate_bound_ticks",
+        "rate-bound ticks [ticks]",
+        "ticks",
+        _count("rate_bound_ticks"),
+        "d",
+    ),
+    Column(
+        "law_over_limit_ticks",
+        "law's ticks over rate limit [ticks]",
+        "ticks",
+        _count("law_over_limit_ticks"),
+        "d",
+    ),
+    Column(
         "peak_joint_velocity_to_limit",
         "peak joint velocity / limit [-]",
         "-",

@@ -49,10 +49,12 @@ METRIC_LOG_KEYS = (
     "v",
     "torque",
     "torque_command",
+    "osc_torque",
     "torque_saturated",
     "rate_limited",
     "joint_limit_active",
     "position_limit_active",
+    "rate_limit_active",
     "singular_types",
     "lambda_per_direction",
     "in_neighbourhood",
@@ -85,6 +87,8 @@ SUMMARY_KEYS = (
     "max_command_step_time",
     "command_step_p999_max",
     "rate_limited_ticks",
+    "rate_bound_ticks",
+    "law_over_limit_ticks",
     "peak_velocity_ratio",
     "max_velocity_ratio",
     "velocity_limit_ticks",
@@ -331,6 +335,11 @@ def summarize_log(
       limits); with fewer than two finite rows: 0, None, NaN and "";
     - ``rate_limited_ticks``: ticks where the rate limiter clamped some
       joint; ``rate_limited_ticks_per_joint`` per joint;
+      ``rate_bound_ticks``: ticks where the constraint layer's torque-rate
+      row held some joint (``rate_limit_active``); ``law_over_limit_ticks``:
+      ticks where the torque law's own command (``osc_torque``, before the
+      constraint layer) changed by more than the rate limit on some joint:
+      how rough the law is, which the rate rows hide from the command;
     - ``max_torque_excess``: max over ticks and joints of ``|tau| - limit``
       (applied); ``torque_limit_violation``: above
       ``TORQUE_LIMIT_TOLERANCE``; ``ticks_at_torque_limit_fraction``: ticks
@@ -431,6 +440,17 @@ def summarize_log(
             log["torque_saturated"] > 0.5,
         ),
         "rate_limited_ticks": int(np.count_nonzero(np.any(rate_limited, axis=1))),
+        "rate_bound_ticks": int(
+            np.count_nonzero(np.any(log["rate_limit_active"] > 0.5, axis=1))
+        ),
+        "law_over_limit_ticks": command_steps(
+            t,
+            log["osc_torque"],
+            robot.torque_rate_limit * dt,
+            inside,
+            types,
+            log["torque_saturated"] > 0.5,
+        )["command_over_limit_ticks"],
         "rate_limited_ticks_per_joint": [
             int(c) for c in np.count_nonzero(rate_limited, axis=0)
         ],

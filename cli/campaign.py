@@ -297,6 +297,11 @@ def _controller_rows(c: dict) -> list[tuple[str, str]]:
             "runs with a command step over the rate limit",
             (f"{c['command_over_limit_runs']}"),
         ),
+        ("runs where the rate rows held a joint", f"{c['rate_bound_runs']}"),
+        (
+            "runs where the law's own torque stepped over the rate limit",
+            f"{c['law_over_limit_runs']}",
+        ),
         (
             "reachable goals reached (1 mm, 0.01 rad)",
             f"{c['reached_goals']} of {reachable}"

@@ -258,6 +258,8 @@ def hand_trial(index, controller="paper", **overrides):
         "activation_zone_ticks": 0,
         "velocity_limit_exceeded": False,
         "rate_limited_ticks": 0,
+        "rate_bound_ticks": 0,
+        "law_over_limit_ticks": 0,
         "command_steps_over_limit": 0,
         "max_torque_step": 1.0,
         "max_command_step": 0.5,

@@ -26,6 +26,8 @@ def make_summary(scenario="puma_multi", controller="paper", **changes) -> dict:
         "max_command_step": 19.75,
         "command_step_p999_max": 0.625,
         "rate_limited_ticks": 3,
+        "rate_bound_ticks": 11,
+        "law_over_limit_ticks": 5,
         "max_velocity_ratio": 1.0 / 1.51,
         "ticks_at_torque_limit_fraction": 0.125,
         "activation_zone_ticks": 120,

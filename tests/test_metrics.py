@@ -37,10 +37,12 @@ def make_log(ticks=100, n=2, **changes) -> dict:
         "v": np.zeros((ticks, n)),
         "torque": np.zeros((ticks, n)),
         "torque_command": np.zeros((ticks, n)),
+        "osc_torque": np.zeros((ticks, n)),
         "torque_saturated": np.zeros(ticks),
         "rate_limited": np.zeros((ticks, n)),
         "joint_limit_active": np.zeros((ticks, n)),
         "position_limit_active": np.zeros((ticks, n)),
+        "rate_limit_active": np.zeros((ticks, n)),
         "singular_types": np.zeros((ticks, 6)),
         "lambda_per_direction": np.ones((ticks, 6)),
         "in_neighbourhood": np.zeros(ticks),
@@ -174,6 +176,22 @@ def test_rate_limited_ticks():
     assert s["rate_limited_ticks"] == 2
     assert s["rate_limited_ticks_per_joint"] == [1, 2]
     assert summarize(make_log(20))["rate_limited_ticks"] == 0
+
+
+def test_rate_bound_ticks_and_the_laws_own_steps():
+    # The constraint layer's rate row held joint 2 at two ticks; the law's
+    # torque (before the layer) jumped 3 N m once on joint 1 while the
+    # command stayed smooth: the law's steps are counted apart.
+    bound = np.zeros((20, 2))
+    bound[[4, 5], 1] = 1.0
+    law = np.zeros((20, 2))
+    law[10:, 0] = 3.0
+    s = summarize(make_log(20, rate_limit_active=bound, osc_torque=law))
+    assert s["rate_bound_ticks"] == 2
+    assert s["law_over_limit_ticks"] == 1
+    assert s["command_over_limit_ticks"] == 0
+    quiet = summarize(make_log(20))
+    assert quiet["rate_bound_ticks"] == 0 and quiet["law_over_limit_ticks"] == 0
 
 
 def test_velocity_ratios_and_ticks_over_the_limit():

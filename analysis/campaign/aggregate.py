@@ -31,6 +31,8 @@ CONTROLLER_SUMMARY_KEYS = (
     "velocity_limit_exceeded_runs",
     "rate_limited_runs",
     "command_over_limit_runs",
+    "rate_bound_runs",
+    "law_over_limit_runs",
     "runs_at_joint_limit",
     "activation_zone_runs",
     "reachable_goals",
@@ -105,7 +107,11 @@ def aggregate_runs(trials: Sequence[dict]) -> dict:
     - ``rate_limited_runs``: runs where the torque-rate limiter clamped a
       joint at some tick; ``command_over_limit_runs``: runs where the
       command (before the limiter) changed by more than the rate limit in
-      one tick on some joint;
+      one tick on some joint; ``rate_bound_runs``: runs where the
+      constraint layer's torque-rate row held a joint at some tick;
+      ``law_over_limit_runs``: runs where the torque law's own torque
+      (before the constraint layer) changed by more than the rate limit in
+      one tick;
     - ``reachable_goals``: runs with a reachable goal; ``reached_goals``:
       those that end within 1 mm and 0.01 rad of it
       (``REACH_POSITION_TOLERANCE``, ``REACH_ORIENTATION_TOLERANCE``) with no
@@ -157,6 +163,10 @@ def aggregate_runs(trials: Sequence[dict]) -> dict:
         "rate_limited_runs": sum(_positive(t["rate_limited_ticks"]) for t in trials),
         "command_over_limit_runs": sum(
             _positive(t["command_steps_over_limit"]) for t in trials
+        ),
+        "rate_bound_runs": sum(_positive(t["rate_bound_ticks"]) for t in trials),
+        "law_over_limit_runs": sum(
+            _positive(t["law_over_limit_ticks"]) for t in trials
         ),
         "reachable_goals": len(reachable),
         "reached_goals": len(reached),

@@ -58,6 +58,8 @@ _METRICS = (
     "max_command_step_event",
     "command_step_p999_max",
     "rate_limited_ticks",
+    "rate_bound_ticks",
+    "law_over_limit_ticks",
     "max_velocity_ratio",
     "velocity_limit_ticks",
     "max_joint_limit_excess",

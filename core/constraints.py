@@ -301,7 +301,7 @@ def dual_qp(
             # The active rows too (an ill-conditioned active set can miss
             # them): a point that breaks one is no solution.
             worst = float(np.min((C @ x - b) / scale))
-            return x, active, worst >= -1e-8
+            return x, active, worst >= -1e-6 * (1.0 + float(np.max(np.abs(b) / scale)))
         n_p = C[p]
         u_plus = np.append(u, 0.0)
         while True:

@@ -23,6 +23,7 @@ from singularity_osc.core.constraints import (
     dual_qp,
     joint_acceleration_bounds,
     task_metric,
+    torque_rows,
 )
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 
@@ -421,3 +422,135 @@ def test_joint_limit_params_refuse_non_positive_values(field, bad):
 def test_velocity_fraction_must_be_at_most_1():
     with pytest.raises(ValueError, match="velocity_fraction"):
         JointLimitParams(velocity_fraction=1.1)
+
+
+def test_rate_fraction_must_be_at_most_1():
+    with pytest.raises(ValueError, match="rate_fraction"):
+        JointLimitParams(rate_fraction=1.5)
+
+
+# ------------------------------------------------------------ torque rate
+
+
+def rate_case(rq, info, qdd_0, tau_previous, params=PARAMS):
+    step = info.torque_rate_limit * 1e-3
+    return constrained_acceleration(
+        qdd_0, rq.q, rq.v, rq.J, rq.A, info.q_lower, info.q_upper, info.v_limit,
+        params, bias=rq.b + rq.g, torque_limit=info.torque_limit,
+        torque_previous=tau_previous, torque_step=step,
+    ), step  # fmt: skip
+
+
+def test_torque_rows_are_the_limits_narrowed_to_the_rate():
+    limit = np.array([10.0, 10.0, 10.0])
+    lo, hi, r_lo, r_hi = torque_rows(limit, np.array([0.0, 9.5, -10.0]), 1.0, 0.5)
+    np.testing.assert_allclose(lo, [-0.5, 9.0, -10.0])
+    np.testing.assert_allclose(hi, [0.5, 10.0, -9.5])
+    assert list(r_lo) == [True, True, False] and list(r_hi) == [True, False, True]
+    lo, hi, r_lo, r_hi = torque_rows(limit, None, None, 0.5)
+    np.testing.assert_allclose(hi, limit)
+    assert not (r_lo.any() or r_hi.any())
+
+
+def test_a_command_within_the_rate_passes_unchanged(panda_ready):
+    rq, info = panda_ready, panda()
+    qdd_0 = np.full(7, 0.5)
+    tau_0 = rq.A @ qdd_0 + rq.b + rq.g
+    step = info.torque_rate_limit * 1e-3
+    previous = tau_0 + 0.5 * PARAMS.rate_fraction * step
+    result, _ = rate_case(rq, info, qdd_0, previous)
+    np.testing.assert_array_equal(result.qdd, qdd_0)
+    assert not result.rate_active.any() and not result.bounds_relaxed
+    # One step further than the rate allows and the rows hold it.
+    result, _ = rate_case(rq, info, qdd_0, tau_0 + 1.01 * step)
+    assert result.rate_active.any()
+
+
+def test_the_rate_rows_give_the_qps_optimum_within_one_step(panda_ready):
+    rq, info = panda_ready, panda()
+    bias = rq.b + rq.g
+    # The task asks for 30 rad/s^2 on every joint from a torque that held the
+    # arm (qdd = 0): tens of N m in one tick, inside the velocity bounds.
+    qdd_0 = np.array([30.0, -30.0, 30.0, 30.0, -30.0, 30.0, 30.0])
+    result, step = rate_case(rq, info, qdd_0, bias.copy())
+    assert result.feasible and not result.bounds_relaxed
+    tau = rq.A @ result.qdd + bias
+    allowed = PARAMS.rate_fraction * step
+    assert np.all(np.abs(tau - bias) <= allowed * (1 + 1e-9))
+    held = np.isclose(np.abs(tau - bias), allowed, rtol=1e-7)
+    assert held.any() and np.array_equal(result.rate_active, held)
+    lo, hi = result.bounds.lo, result.bounds.hi
+    M = metric_here(rq.J, rq.A, PARAMS)
+    rows = [
+        {"type": "ineq", "fun": lambda x: bias + allowed - (rq.A @ x + bias)},
+        {"type": "ineq", "fun": lambda x: (rq.A @ x + bias) - (bias - allowed)},
+    ]
+    expected = reference(
+        M, qdd_0, rows, bounds=list(zip(lo, hi, strict=True)), start=np.zeros(7)
+    )
+    np.testing.assert_allclose(
+        result.qdd, expected, atol=1e-5 * (1 + np.abs(expected).max())
+    )
+
+
+def test_the_rate_holds_and_the_bounds_give_when_they_conflict(panda_ready):
+    rq, info = panda_ready, panda()
+    bias = rq.b + rq.g
+    # Joint 1 at 3 times v_safe: its velocity bound asks it to brake at
+    # 2 k v_safe = 78 rad/s^2 at once, more than one tick's torque step on
+    # every joint allows from a torque that held the arm (the QP reaches
+    # about 8 rad/s^2).
+    v_safe = PARAMS.velocity_fraction * info.v_limit
+    rq_fast = dataclasses.replace(rq, v=np.r_[3.0 * v_safe[0], np.zeros(6)])
+    rq_fast.b = rq.b  # C(q, v) v of the test's own choosing: the bias stays
+    result, step = rate_case(rq_fast, info, np.zeros(7), bias.copy())
+    assert result.bounds.hi[0] < 0
+    assert result.feasible and result.bounds_relaxed
+    tau = rq.A @ result.qdd + bias
+    assert np.all(np.abs(tau - bias) <= PARAMS.rate_fraction * step * (1 + 1e-6))
+    # Joint 1 brakes, as hard as the rate lets it, toward its bound.
+    assert result.qdd[0] < 0 and result.rate_active.any()
+
+
+def test_an_ill_conditioned_active_set_does_not_break_the_rate():
+    # A PUMA 560 tick of a damped-variant campaign run (trial 0, seed 0,
+    # t = 0.952 s) where the QP's active set held all six torque rows and a
+    # joint bound: a dual step on round-off once gave a 16 N m step here.
+    plant, info, context = robot_plant("puma560")
+    q = [
+        1.7169177992849607,
+        2.2620857186862566,
+        -1.6258862147382807,
+        1.9116187911410547,
+        1.3635824258612934,
+        3.794693385008651,
+    ]
+    v = [
+        -0.6648015355308258,
+        0.4757170728958643,
+        0.14911828249450443,
+        0.7471490943985262,
+        0.6948422569512654,
+        -0.5930371320360913,
+    ]
+    tau_law = np.array(
+        [
+            50.14711675180619,
+            -636.8666120921463,
+            150.9789799182273,
+            2.6687648345153594,
+            5.445147574369554,
+            -17.546669219995877,
+        ]
+    )
+    tau_previous = np.array([13.171175743217269, -144.19797110598097,
+                             30.929927231756103, -0.37473828839658035,
+                             0.17141940989979043, -4.208718014728849])  # fmt: skip
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, v)
+    rq = compute_robot_quantities(plant, context, info.task_frame)
+    bias = rq.b + rq.g
+    result, step = rate_case(rq, info, rq.A_inv @ (tau_law - bias), tau_previous)
+    assert result.feasible
+    tau = rq.A @ result.qdd + bias
+    assert np.all(np.abs(tau - tau_previous) <= PARAMS.rate_fraction * step + 1e-9)

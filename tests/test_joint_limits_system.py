@@ -33,6 +33,18 @@ def system(info):
     )
 
 
+def rate_system(info):
+    return JointLimits(
+        info.q_lower,
+        info.q_upper,
+        info.v_limit,
+        info.torque_limit,
+        PARAMS,
+        torque_rate=info.torque_rate_limit,
+        control_period=1e-3,
+    )
+
+
 def evaluate(rq, info, tau):
     dut = system(info)
     context = dut.CreateDefaultContext()
@@ -71,21 +83,26 @@ def oracle(rq, info, tau):
 def test_ports_and_feedthrough():
     _, info = quantities(np.array(Q_READY), np.zeros(7))
     dut = system(info)
-    assert [dut.get_input_port(i).get_name() for i in range(2)] == [
+    assert [dut.get_input_port(i).get_name() for i in range(3)] == [
         "robot_quantities",
         "torque_command",
+        "applied_actuation",
     ]
-    names = [dut.get_output_port(i).get_name() for i in range(4)]
+    names = [dut.get_output_port(i).get_name() for i in range(5)]
     assert names == [
         "torque_command",
         "torque_saturated",
         "joint_limit_active",
         "position_limit_active",
+        "rate_limit_active",
     ]
-    assert [dut.get_output_port(i).size() for i in range(4)] == [7, 1, 7, 7]
+    assert [dut.get_output_port(i).size() for i in range(5)] == [7, 1, 7, 7, 7]
     for i in range(2):
-        for o in range(4):
+        for o in range(5):
             assert dut.HasDirectFeedthrough(i, o)
+    # Without a torque rate the system is stateless.
+    assert dut.CreateDefaultContext().num_discrete_state_groups() == 0
+    assert rate_system(info).CreateDefaultContext().num_discrete_state_groups() == 1
 
 
 def test_a_command_inside_every_bound_passes_unchanged():
@@ -156,3 +173,99 @@ def test_bad_command_is_refused_naming_the_port():
     tau[2] = np.nan
     with pytest.raises(ValueError, match=r"input port 'torque_command'.*\[2\]"):
         evaluate(rq, info, tau)
+
+
+# ------------------------------------------------------------ torque rate
+
+
+def rate_context(dut, rq, tau, last=None, applied=None):
+    """A context of the rate-limited system with its inputs fixed; ``last``
+    sets the state as if a tick had passed with that output."""
+    context = dut.CreateDefaultContext()
+    dut.get_input_port_robot_quantities().FixValue(context, rq)
+    dut.get_input_port_torque_command().FixValue(context, tau)
+    if applied is not None:
+        dut.get_input_port_applied_actuation().FixValue(context, applied)
+    if last is not None:
+        context.SetDiscreteState(0, np.r_[1.0, last])
+    return context
+
+
+def rate_oracle(rq, info, tau, previous):
+    bias = rq.b + rq.g
+    r = constrained_acceleration(
+        np.linalg.solve(rq.A, tau - bias), rq.q, rq.v, rq.J, rq.A,
+        info.q_lower, info.q_upper, info.v_limit, PARAMS, bias=bias,
+        torque_limit=info.torque_limit, torque_previous=previous,
+        torque_step=info.torque_rate_limit * 1e-3,
+    )  # fmt: skip
+    return rq.A @ r.qdd + bias, r
+
+
+def test_the_first_tick_has_no_rate_row():
+    rq, info = quantities(np.array(Q_READY), np.zeros(7))
+    dut = rate_system(info)
+    tau = rq.g + rq.A @ np.full(7, 0.5)  # far from anything applied before
+    context = rate_context(dut, rq, tau, applied=np.zeros(7))
+    out = dut.get_output_port_torque_command().Eval(context)
+    np.testing.assert_array_equal(out, tau)
+    np.testing.assert_array_equal(
+        dut.get_output_port_rate_limit_active().Eval(context), 0
+    )
+
+
+@pytest.mark.parametrize("reference", ["own_last_output", "applied_actuation"])
+def test_the_torque_stays_within_a_step_of_the_last_applied(reference):
+    rq, info = quantities(np.array(Q_READY), np.full(7, 0.1))
+    dut = rate_system(info)
+    previous = rq.g + rq.b
+    tau = previous + rq.A @ np.array([30.0, -30.0, 30.0, 30.0, -30.0, 30.0, 30.0])
+    if reference == "own_last_output":
+        context = rate_context(dut, rq, tau, last=previous)
+    else:  # the plant's applied torque wins over the state
+        context = rate_context(dut, rq, tau, last=previous + 50.0, applied=previous)
+    out = dut.get_output_port_torque_command().Eval(context)
+    allowed = PARAMS.rate_fraction * info.torque_rate_limit * 1e-3
+    assert np.all(np.abs(out - previous) <= allowed * (1 + 1e-9))
+    expected, r = rate_oracle(rq, info, tau, previous)
+    np.testing.assert_allclose(out, expected, atol=1e-9)
+    active = dut.get_output_port_rate_limit_active().Eval(context)
+    assert active.any()
+    np.testing.assert_array_equal(active, r.rate_active.astype(float))
+
+
+def test_the_update_keeps_the_output_as_the_last_torque():
+    from pydrake.systems.analysis import Simulator
+
+    rq, info = quantities(np.array(Q_READY), np.zeros(7))
+    dut = rate_system(info)
+    tau = rq.g.copy()
+    simulator = Simulator(dut, rate_context(dut, rq, tau))
+    simulator.AdvanceTo(0.0005)  # the tick at t = 0 has run
+    context = simulator.get_mutable_context()
+    np.testing.assert_array_equal(
+        context.get_discrete_state(0).value(), np.r_[1.0, tau]
+    )
+    # The next command jumps 10 N m on joint 1: held to one step.
+    jump = tau.copy()
+    jump[0] += 10.0
+    dut.get_input_port_torque_command().FixValue(context, jump)
+    out = dut.get_output_port_torque_command().Eval(context)
+    assert abs(out[0] - tau[0]) <= PARAMS.rate_fraction * 1.0 * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("bad", [-1.0, 0.0, np.nan])
+def test_a_bad_torque_rate_is_refused_naming_it(bad):
+    _, info = quantities(np.array(Q_READY), np.zeros(7))
+    rate = info.torque_rate_limit.copy()
+    rate[2] = bad
+    with pytest.raises(ValueError, match="torque_rate"):
+        JointLimits(
+            info.q_lower, info.q_upper, info.v_limit, info.torque_limit,
+            PARAMS, torque_rate=rate,
+        )  # fmt: skip
+    with pytest.raises(ValueError, match="torque_rate"):
+        JointLimits(
+            info.q_lower, info.q_upper, info.v_limit, info.torque_limit,
+            PARAMS, torque_rate=info.torque_rate_limit[:3],
+        )  # fmt: skip

@@ -132,6 +132,21 @@ trajectory:
 - {type: hold, duration: 0.5}
 - {type: sinusoid, amplitude: [-0.0312, 0.0737, 0.0], period: 4.0, cycles: 1}
 """,
+    # The PUMA from its elbow-wrist double zero, a goal up and to the side
+    # with a turn about x (41 ticks over the rate limit, 4.91 N m, before
+    # the constraint layer had rate rows).
+    "puma_other": """
+name: puma_other
+robot: puma560
+q0: elbow_wrist_double
+tool_offset: [0.0, 0.0, -0.05625]
+duration: 3.0
+paper_joint: 2
+trajectory:
+- {type: move, offset: [-0.3, 0.5, 0.3], rotation_axis: [1, 0, 0],
+   rotation_angle: 0.5, duration: 1.5}
+- {type: hold, duration: 1.5}
+""",
     # The PUMA from a wrist lock: a reachable goal turning the hand.
     "puma_wrist": """
 name: puma_wrist

@@ -159,8 +159,18 @@ def osc_torque(variant: str):
 def joint_limits():
     rq = quantities("qn")[0]
     info = puma()[1]
-    s = JointLimits(info.q_lower, info.q_upper, info.v_limit, info.torque_limit)
-    return fix(s, s.CreateDefaultContext(), robot_quantities=rq, torque_command=rq.g)
+    s = JointLimits(
+        info.q_lower,
+        info.q_upper,
+        info.v_limit,
+        info.torque_limit,
+        torque_rate=info.torque_rate_limit,
+    )
+    context = s.CreateDefaultContext()
+    context.SetDiscreteState(0, np.r_[1.0, rq.g])  # a tick has passed
+    return fix(
+        s, context, robot_quantities=rq, torque_command=rq.g, applied_actuation=rq.g
+    )
 
 
 def rate_limiter():
@@ -194,7 +204,7 @@ CASES = {
         )
         for pose in ("qn", "elbow_lock")
     },
-    "JointLimits": (joint_limits, ("torque_command",)),
+    "JointLimits": (joint_limits, ("torque_command", "applied_actuation")),
     "TorqueRateLimiter": (rate_limiter, ("torque_command", "applied_actuation")),
     "Type1Strategy[elbow_lock]": (
         functools.partial(strategy, Type1Strategy, "elbow_lock"),
@@ -927,28 +937,12 @@ def test_unreachable_goal_stays_finite_within_torque_limits(unreachable_runs, va
     assert 1.5 < summary["position_error_final"] < 3.5
 
 
-# J-PARSE's run goes over joint 6's limit (1.88 x, ticks 42-100): the
-# command before the limiter steps by up to 92 N m per tick in every variant
-# here (23 N m at tick 28, 92 N m when the 50 ms move ends), the torque-rate
-# limiter engages on joints 1-4 from tick 20 and the torques applied there
-# lag the constraint layer's, so its velocity bound on joint 6 is not what
-# the arm gets. Measured with the limiter disabled: every variant, jparse
-# included, peaks at 0.39 x the limit.
-_VELOCITY_VARIANTS = [
-    pytest.param(
-        v,
-        marks=pytest.mark.xfail(
-            strict=True,
-            reason="the rate limiter overrides the constraint layer (see above)",
-        ),
-    )
-    if v == "jparse"
-    else v
-    for v in VARIANTS
-]
-
-
-@pytest.mark.parametrize("variant", _VELOCITY_VARIANTS)
+# J-PARSE's run once went over joint 6's limit (1.88 x): its law's torque
+# steps by up to 92 N m per tick here, the torque-rate limiter at the output
+# clamped joints 1-4 and the torques applied lagged the constraint layer's.
+# With the torque rate as rows of the constraint layer's QP the velocity
+# bound and the rate are met together, in every variant.
+@pytest.mark.parametrize("variant", VARIANTS)
 def test_unreachable_goal_stays_within_velocity_limits(unreachable_runs, variant):
     # 3 m in 50 ms: the constraint layer slows what the arm cannot follow.
     summary, log = unreachable_runs[variant]

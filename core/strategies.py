@@ -11,6 +11,20 @@ The induced joint acceleration of the singular task (eq. 16) is
 sigma_i v_s^T N_ns``; its direction, ``sign(F*_s) A^-1 N_ns^T v_s``, does not
 depend on sigma_i and stays defined at sigma_i = 0 where the product itself is
 0 (reading notes section 4). Both strategies use that direction.
+
+Two departures from the equations as written, each measured on the PUMA
+campaign (``analysis.campaign``, seed 0, 4 s, paper controller):
+
+- Type 1 (eq. 16) commands its speed along ``v_s`` (signed like grad sigma's
+  component on it, ``type1_motion``), not along grad sigma: the row
+  ``J_sjs = v_s^T N_ns`` of eq. (14) only controls the ``v_s`` part of the
+  desired velocity, which along grad sigma is ``v_s . g_hat`` of the speed
+  (0.124 in trial 2, whose approach then went as sigma^3 and ended 2.34 mm
+  from a reachable goal).
+- Type 2 (eq. 19) keeps its remembered side only where the induced direction
+  is undefined (sigma -> 0); above ``Type2Params.side_band`` the side is
+  sign(F*_s) as eq. (19) says (``type2_side``; trial 11 otherwise settled
+  9.6 mm from a reachable goal).
 """
 
 # No ``from __future__ import annotations``: the parameter dataclasses are
@@ -33,7 +47,7 @@ class Type1Params:
     """Parameters of the Type 1 strategy (eqs. 15-18).
 
     Attributes:
-        v_max: [rad/s] joint speed along grad sigma at full blend.
+        v_max: [rad/s] joint speed along v_s at full blend (``type1_motion``).
         f_max: [m/s^2 | rad/s^2] |F*_s| (unit-mass task command along u_s)
             at which the force term of eq. (17) reaches 1.
         beta_lambda, beta_force, beta_alignment: blending coefficients
@@ -45,8 +59,9 @@ class Type1Params:
             sign of the joint-velocity component on the joint with the largest
             |d sigma / d q_k|. For the PUMA and Panda elbows this is the elbow
             joint (q3 / q4), so it picks elbow up or elbow down. 0: the side
-            with the more joint-limit headroom along +-grad sigma
-            (``crossing_headroom``; needs q and the limits), so that leaving
+            with the more joint-limit headroom along the motion
+            (``type1_motion``, +-v_s; ``crossing_headroom``; needs q and
+            the limits), so that leaving
             an exact singularity does not drive a joint into its limit
             (measured: a Panda start at the outstretched singularity, q4 =
             -0.467, left toward q4 -> 0 and stopped 0.05 rad before the q4
@@ -60,6 +75,14 @@ class Type1Params:
             at the classifier's zero tolerance (measured: a 22.5 N m step in
             one tick when it switched).
         beta_zero: blend coefficient of that band (eq. 17's w_beta).
+        sign_band: [-] the desired velocity is along ``v_s`` with the sign of
+            ``v_s . g_hat`` (g_hat the unit grad sigma); below
+            ``|v_s . g_hat| = sign_band`` that sign is ramped linearly to 0
+            (``type1_motion``), so that the command stays continuous where
+            grad sigma turns perpendicular to v_s (there a motion along v_s
+            does not change sigma at first order, and the strategy has no
+            way to move it). Measured values are 0.68-0.78 at the test
+            postures of both elbows and 0.124 on PUMA trial 2.
 
     ``v_max`` is 1.0 rad/s: at 0.5 the retraction of panda_type1 lagged its
     returning goal by 0.26 m (the strategy sets how fast the arm leaves the
@@ -76,6 +99,7 @@ class Type1Params:
     virtual_step: float = 1e-2
     zero_band: float = 1e-3
     beta_zero: float = 1.0
+    sign_band: float = 0.05
 
     def __post_init__(self):
         for name in (
@@ -88,6 +112,7 @@ class Type1Params:
             "virtual_step",
             "zero_band",
             "beta_zero",
+            "sign_band",
         ):
             require_positive("Type1Params", name, getattr(self, name))
         if self.crossing_side not in (1, -1, 0):
@@ -110,15 +135,29 @@ class Type2Params:
             0 / 0 as F* vanishes and jumps between 0 and 1 with the
             direction of a vanishing command (and the desired speed with
             it); with it the speed goes to 0 with the command.
+        side_band: [same unit as sigma] the band of sigma in which the
+            side of the rotation moves from the remembered one (at sigma =
+            0, where the induced direction of eq. 19 is 0 / 0) to that of
+            the induced acceleration, sign(F*_s) (fully from sigma =
+            side_band; ``type2_side``). Away from sigma = 0 a motion along
+            v_s moves the task along u_s at first order (rate sigma v_s^T
+            qd), so a remembered side opposite to sign(F*_s) pushes the
+            task away from its goal (measured: PUMA trial 11 settled 9.6 mm
+            from a reachable goal, the side fixed at +1 on a first tick with
+            F* = 0 while F*_s < 0 from t = 0.05 s on; with side_band = 0.01
+            it reached it).
+        side_beta: blend coefficient of that band (eq. 17's w_beta).
     """
 
     v_max: float = 0.5
     beta: float = 3.0
     kv: float = 20.0
     alignment_floor: float = 1.0
+    side_band: float = 0.01
+    side_beta: float = 1.0
 
     def __post_init__(self):
-        for name in ("v_max", "beta", "kv"):
+        for name in ("v_max", "beta", "kv", "side_band", "side_beta"):
             require_positive("Type2Params", name, getattr(self, name))
         if not (math.isfinite(self.alignment_floor) and self.alignment_floor >= 0):
             raise ValueError("Type2Params.alignment_floor must be finite and >= 0")
@@ -138,9 +177,14 @@ class SjsTask:
         c: the alignment c_i of eq. (16) (Type 1), or ``u_s^T F* / |F*|``
             (Type 2).
         toward: Type 1 only: the task drives toward the singularity.
-        side: Type 2 only: the side (+-1) of the rotation.
+        side: Type 2 only: the side of the rotation that the desired
+            velocity uses, in [-1, 1] (``type2_side``: +-1 but inside
+            ``Type2Params.side_band`` where the remembered and the induced
+            side disagree).
         rotation: Type 2 only: the unit rotation direction
             (``rotation_direction``).
+        committed_side: Type 2 only: the side (+-1) the strategy remembers
+            for the next tick (``Type2Side.committed``).
     """
 
     slot: int
@@ -153,6 +197,7 @@ class SjsTask:
     toward: bool = False
     side: float = 0.0
     rotation: np.ndarray | None = None
+    committed_side: float = 0.0
 
 
 def induced_acceleration_direction(
@@ -175,7 +220,8 @@ def crossing_headroom(
 ) -> float:
     """+1 or -1: the sign s for which a motion along ``s g_hat`` can go
     farther before a joint reaches a limit (the smallest ``distance_j /
-    |g_j|`` over the joints that move toward a limit)."""
+    |g_j|`` over the joints that move toward a limit). ``g_hat`` need not be
+    a unit vector (its scale scales both reaches)."""
     best, side = -1.0, 1.0
     for s in (1.0, -1.0):
         g = s * g_hat
@@ -186,6 +232,26 @@ def crossing_headroom(
         if r > best:
             best, side = r, s
     return side
+
+
+def type1_motion(
+    direction: SingularDirection, g_hat: np.ndarray, sign_band: float
+) -> np.ndarray:
+    """The joint direction of the Type 1 desired velocity (n): ``s(v_s .
+    g_hat) v_s``, with ``s(x) = clip(x / sign_band, -1, 1)``, the sign of
+    x ramped to 0 below ``|x| = sign_band``.
+
+    Eq. (16) writes ``qd_d`` along the unit grad sigma ``g_hat``, but the
+    task row of eq. (14), ``J_sjs = v_s^T N_ns``, controls only the ``v_s``
+    component of ``qd - qd_d``: along g_hat the commanded rate of sigma is
+    ``|grad sigma| (v_s . g_hat)^2`` of ``v_max eta``, along this direction
+    ``|grad sigma| |v_s . g_hat|`` (for ``|v_s . g_hat| >= sign_band``), with
+    the same sign. Invariant to the sign of ``(u_s, v_s)``: flipping both
+    leaves grad sigma = ``u^T H v`` and this direction unchanged; flipping
+    one flips grad sigma, and with it ``v_s . g_hat`` when v_s is kept.
+    """
+    x = float(direction.v @ g_hat)
+    return min(max(x / sign_band, -1.0), 1.0) * direction.v
 
 
 def type1_task(
@@ -206,7 +272,9 @@ def type1_task(
 
     Off the exact singularity, ``sign(c_i)`` (eq. 16) decides toward (c < 0,
     sigma would decrease) or away; ``direction.grad_sigma`` is the gradient
-    of sigma (the classifier gives it the sign of ``u^T J v``).
+    of sigma (the classifier gives it the sign of ``u^T J v``). The desired
+    velocity is ``v_max eta sign(c_i)`` times ``type1_motion`` (along v_s,
+    not along grad sigma as eq. 16 writes it: the module docstring).
 
     At the singularity (``direction.at_zero``: sigma below the classifier's
     zero tolerance) every motion along
@@ -214,9 +282,9 @@ def type1_task(
     displacement along u_s that a virtual step along +-grad sigma produces
     (second order, the same for both signs) is compared with F*_s. If they
     agree the task wants to retract, and the strategy moves along
-    ``crossing_side`` grad sigma at the away speed (eq. 18). Otherwise the
-    task pushes further out: the toward speed, whose lambda term (eq. 17) is
-    zero there, holds the posture.
+    ``type1_motion`` on the ``crossing_side`` at the away speed (eq. 18).
+    Otherwise the task pushes further out: the toward speed, whose lambda
+    term (eq. 17) is zero there, holds the posture.
     """
     g = direction.grad_sigma
     g_norm = math.sqrt(g @ g)
@@ -238,18 +306,21 @@ def type1_task(
             eta = 0.0  # eq. (17): w(lambda / lambda_min) = w(0) = 0
             qd_desired = np.zeros_like(qd)
         else:
+            motion = type1_motion(direction, g_hat, params.sign_band)
             if params.crossing_side == 0:
                 if q is None or q_lower is None or q_upper is None:
                     raise ValueError(
                         "type1_task: Type1Params.crossing_side = 0 needs q, "
                         "q_lower and q_upper"
                     )
-                sign = crossing_headroom(g_hat, q, q_lower, q_upper)
+                sign = crossing_headroom(motion, q, q_lower, q_upper)
             else:
+                # The joint with the largest |d sigma / d q_k| moves in the
+                # crossing_side direction.
                 k = int(np.argmax(np.abs(g_hat)))
-                sign = params.crossing_side * (1.0 if g_hat[k] >= 0 else -1.0)
+                sign = params.crossing_side * (1.0 if motion[k] >= 0 else -1.0)
             eta = float(force)
-            qd_desired = (params.v_max * eta * sign) * g_hat
+            qd_desired = (params.v_max * eta * sign) * motion
     else:
         g_hat = g / g_norm
         a_hat = induced_acceleration_direction(direction, F_star, A_inv, N_ns)
@@ -258,7 +329,8 @@ def type1_task(
         eta = min(force, blend(abs(c), params.beta_alignment))
         if toward:
             eta = min(eta, blend(direction.lam / lambda_min, params.beta_lambda))
-        qd_desired = (params.v_max * eta * (-1.0 if toward else 1.0)) * g_hat
+        motion = type1_motion(direction, g_hat, params.sign_band)
+        qd_desired = (params.v_max * eta * (-1.0 if toward else 1.0)) * motion
     gamma = float(direction.v @ (-params.kv * (qd - qd_desired)))
     return SjsTask(
         direction.slot, 1, direction.v, qd_desired, gamma, float(eta), c, toward
@@ -273,15 +345,18 @@ def type2_task(
     rotation: np.ndarray,
     side: float,
     params: Type2Params,
+    committed_side: float | None = None,
 ) -> SjsTask:
     """Eq. (19) for one Type 2 direction.
 
     ``qd_d = v_max w_beta4(|c|) side * a``, where ``a`` (``rotation``) is
     the unit ``A^-1 N_ns^T v_s`` (``rotation_direction``: the
     induced-acceleration direction of eq. 16 without its sign), ``c = u_s^T
-    F* / max(|F*|, alignment_floor)`` and ``side`` (+-1) the sign the
-    strategy committed to (``type2_side``), so that the rotation does not
-    reverse whenever F*_s changes sign (reading notes section 4).
+    F* / max(|F*|, alignment_floor)`` and ``side`` in [-1, 1] the applied
+    side (``type2_side``: sign(F*_s) away from sigma = 0, the remembered
+    side at it, so that the rotation does not reverse whenever F*_s changes
+    sign there; reading notes section 4). ``committed_side`` (default
+    ``side``) is stored in the task for the strategy's memory.
     """
     F_norm = math.sqrt(F_star @ F_star)
     scale = max(F_norm, params.alignment_floor)
@@ -302,6 +377,7 @@ def type2_task(
         c,
         side=side,
         rotation=rotation,
+        committed_side=side if committed_side is None else committed_side,
     )
 
 
@@ -360,29 +436,77 @@ def rotation_direction(
     return a / norm if norm > _TINY else np.zeros_like(a)
 
 
-def type2_side(
-    direction: SingularDirection,
-    F_star: np.ndarray,
-    rotation: np.ndarray,
-    previous_rotation: np.ndarray,
-) -> float:
-    """The side (+-1) of a Type 2 rotation (eq. 19's text: the rotation must
-    not reverse whenever F*_s changes sign).
+def remembered_type2_side(
+    rotation: np.ndarray, previous_rotation: np.ndarray
+) -> float | None:
+    """The side (+-1) that continues last tick's rotation, or None when the
+    memory says nothing about this direction.
 
-    The side that continues last tick's rotation: ``previous_rotation`` is
-    the sum, over last tick's Type 2 directions, of side x
-    ``rotation_direction`` (weighted by their shares). When it says nothing
-    about this direction (overlap at most ``SIDE_MEMORY_OVERLAP`` of its
-    norm), the side of the induced acceleration, ``initial_type2_side``:
-    side x w(|c|) of eq. (19) is then an odd, continuous function of c. A
-    memory per slot does not work here: slots differ between the blended
-    classifications of a degenerate cluster (measured: 1.3-4.4 N m steps).
+    ``previous_rotation`` is the sum, over last tick's Type 2 directions, of
+    committed side x ``rotation_direction`` (weighted by their shares); it
+    says nothing when it overlaps ``rotation`` by at most
+    ``SIDE_MEMORY_OVERLAP`` of its norm. A memory per slot does not work
+    here: slots differ between the blended classifications of a degenerate
+    cluster (measured: 1.3-4.4 N m steps).
     """
     ref = float(previous_rotation @ previous_rotation)
     dot = float(rotation @ previous_rotation)
     if ref > 1e-12 and abs(dot) > SIDE_MEMORY_OVERLAP * math.sqrt(ref):
         return 1.0 if dot >= 0 else -1.0
-    return initial_type2_side(direction, F_star)
+    return None
+
+
+@dataclasses.dataclass(frozen=True)
+class Type2Side:
+    """The side of one Type 2 rotation on one tick (``type2_side``).
+
+    Attributes:
+        applied: in [-1, 1], the side eq. (19)'s desired velocity uses.
+        committed: +-1, the side the memory keeps for the next tick.
+        weight: b = w_beta(sigma / side_band), the induced side's share.
+    """
+
+    applied: float
+    committed: float
+    weight: float
+
+
+def type2_side(
+    direction: SingularDirection,
+    F_star: np.ndarray,
+    rotation: np.ndarray,
+    previous_rotation: np.ndarray,
+    params: Type2Params,
+) -> Type2Side:
+    """The side of a Type 2 rotation (eq. 19 and its text: the rotation
+    follows the induced acceleration, and must not reverse whenever F*_s
+    changes sign).
+
+    Eq. (19)'s direction ``qdd_s / |qdd_s|`` is ``sign(F*_s)`` x the unit
+    ``A^-1 N_ns^T v_s`` (``initial_type2_side``) for sigma > 0 and 0 / 0 at
+    sigma = 0, where the side must be remembered instead
+    (``remembered_type2_side``). The applied side is ``b induced + (1 - b)
+    remembered`` with ``b = w_beta(sigma / side_band)``
+    (``Type2Params.side_band`` / ``side_beta``): the remembered side at
+    sigma = 0, sign(F*_s) from sigma = side_band. Where F*_s changes sign
+    the induced side steps, but eq. (19)'s speed ``w(|c|)`` is 0 there, so
+    the desired velocity stays continuous.
+
+    The committed side (the memory of the next tick) is the remembered one
+    while b < 1 and the induced one once b = 1 (then it is the applied side
+    too). Storing the applied side instead would make the memory follow
+    sign(F*_s) inside the band by steps (measured: a one-tick command step
+    of 3.17 times the torque rate limit). Without memory (None), both are
+    the induced side.
+    """
+    induced = initial_type2_side(direction, F_star)
+    remembered = remembered_type2_side(rotation, previous_rotation)
+    b = float(blend(direction.sigma / params.side_band, params.side_beta))
+    if remembered is None:
+        return Type2Side(induced, induced, b)
+    if b >= 1.0:
+        return Type2Side(induced, induced, b)
+    return Type2Side(b * induced + (1.0 - b) * remembered, remembered, b)
 
 
 def strategy_gamma(type1_share: float, type1, type2) -> float:

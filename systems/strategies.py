@@ -258,11 +258,12 @@ class Type2Strategy(_StrategyBase):
     Ports: as ``Type1Strategy`` (``type2_active``: weight times the Type 2
     share, ``1 -`` the Type 1 share; ``type2_eta``: the blend of eq. 19).
 
-    The side of each rotation (+-1) continues last tick's rotation
+    The side of each rotation is sign(F*_s) away from sigma = 0 and
+    continues last tick's rotation at sigma = 0, blended in between
     (``core.strategies.type2_side``), so that it does not reverse each time
-    ``F*_s`` changes sign. The memory is discrete state: the sum over last
-    tick's Type 2 tasks of corner share x Type 2 share x side x unit rotation
-    direction (n), stored by a periodic unrestricted update at
+    ``F*_s`` changes sign there. The memory is discrete state: the sum over
+    last tick's Type 2 tasks of corner share x Type 2 share x committed side
+    x unit rotation direction (n), stored by a periodic unrestricted update at
     ``control_period`` (in the phase of a discrete plant's step, see
     ``SingularityClassifier``); the outputs of a tick read last tick's.
 
@@ -299,12 +300,14 @@ class Type2Strategy(_StrategyBase):
                 for i, d in enumerate(corner.directions):
                     if corner.type1_shares[i] < 1.0:
                         rotation = rotation_direction(d, rq.A_inv, corner.split.N_ns)
+                        side = type2_side(d, F_star, rotation, previous, self._params)
                         tasks[i] = type2_task(
                             d,
                             F_star=F_star,
                             qd=rq.v,
                             rotation=rotation,
-                            side=type2_side(d, F_star, rotation, previous),
+                            side=side.applied,
+                            committed_side=side.committed,
                             params=self._params,
                         )
             out.append(tuple(tasks))
@@ -320,7 +323,7 @@ class Type2Strategy(_StrategyBase):
                 rotation += (
                     corner.share
                     * (1.0 - corner.type1_shares[i])
-                    * task.side
+                    * task.committed_side
                     * task.rotation
                 )
         state.get_mutable_discrete_state(self._rotation).SetFromVector(rotation)

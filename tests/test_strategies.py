@@ -35,8 +35,10 @@ from singularity_osc.core.strategies import (
     crossing_headroom,
     induced_acceleration_direction,
     initial_type2_side,
+    remembered_type2_side,
     rotation_direction,
     strategy_gamma,
+    type1_motion,
     type1_task,
     type2_side,
     type2_task,
@@ -252,8 +254,18 @@ def test_induced_acceleration_direction_is_that_of_eq16(key):
     )
 
 
+def along_v(d, params=T1):
+    """The joint direction of the Type 1 speed: v_s signed like grad
+    sigma's component on it, that sign ramped to 0 below |v . g_hat| =
+    sign_band (``core.strategies`` docstring: the row v_s^T N_ns controls
+    only v_s's part of qd_d)."""
+    x = float(d.v @ unit(d.grad_sigma))
+    return min(max(x / params.sign_band, -1.0), 1.0) * d.v
+
+
 def expected_type1_near(case, d, F, params=T1):
-    """Eqs. (15)-(18) off the singularity, from the literal eq. (16)."""
+    """Eqs. (15)-(18) off the singularity, from the literal eq. (16), with
+    the speed along v_s (``along_v``) instead of grad sigma."""
     rq = case.rq
     F_s = float(d.u @ F)
     qdd_s = rq.A_inv @ (d.u @ rq.J @ case.split.N_ns) * F_s
@@ -265,7 +277,7 @@ def expected_type1_near(case, d, F, params=T1):
     if toward:
         terms.append(w(d.lam / case.classification.lambda_min, params.beta_lambda))
     eta = min(terms)
-    qd_d = params.v_max * eta * g_hat * np.sign(c)
+    qd_d = params.v_max * eta * along_v(d, params) * np.sign(c)
     gamma = float(d.v @ (-params.kv * (rq.v - qd_d)))
     return dict(toward=toward, c=c, eta=eta, qd_d=qd_d, gamma=gamma)
 
@@ -304,6 +316,66 @@ def test_type1_near_the_singularity_follows_eqs_15_to_18(key, direction, magnitu
         sigmas(case.name, case.q + step)[5] - sigmas(case.name, case.q - step)[5]
     ) / (2 * h)
     assert slope < -0.05 if t.toward else slope > 0.05
+
+
+@pytest.mark.parametrize("direction", ["outward", "inward"])
+@pytest.mark.parametrize("key", NEAR_TYPE1)
+def test_type1_desired_velocity_lies_along_v_with_the_sign_of_grad_sigma(
+    key, direction
+):
+    """The speed v_max eta is commanded along v_s, the only joint direction
+    the row v_s^T N_ns of eq. (14) controls, signed so that sigma moves as
+    sign(c) says (eq. 15): along grad sigma as eq. (16) writes it, the row
+    would see only v_s . g_hat of it."""
+    case = near_type1(key)
+    d = only(case, TYPE1)
+    g_hat = unit(d.grad_sigma)
+    assert abs(d.v @ g_hat) > T1.sign_band  # 0.68-0.78 here
+    F = 1.5 * np.r_[(1 if direction == "outward" else -1) * case.outward, 0, 0, 0]
+    t = run_type1(case, d, F)
+    assert t.eta > (1e-3 if t.toward else 0.1)  # toward: eq. (17)'s lambda term
+    speed = T1.v_max * t.eta
+    assert abs(unit(t.qd_desired) @ d.v) == pytest.approx(1.0, abs=1e-12)
+    assert np.linalg.norm(t.qd_desired) == pytest.approx(speed, rel=1e-12)
+    # sigma's rate along qd_d: negative toward, positive away, |grad sigma|
+    # |v . g_hat| of the speed.
+    rate = d.grad_sigma @ t.qd_desired
+    assert np.sign(rate) == (-1.0 if t.toward else 1.0)
+    assert abs(rate) == pytest.approx(
+        speed * np.linalg.norm(d.grad_sigma) * abs(d.v @ g_hat), rel=1e-12
+    )
+    # What the row controls: the whole speed, not v . g_hat of it.
+    assert abs(d.v @ t.qd_desired) == pytest.approx(speed, rel=1e-12)
+    as_written = speed * g_hat
+    assert abs(d.v @ as_written) < 0.8 * abs(d.v @ t.qd_desired)
+
+
+def test_type1_motion_ramps_its_sign_where_grad_sigma_turns_perpendicular_to_v():
+    """``type1_motion`` = clip(v . g_hat / sign_band, -1, 1) v: continuous
+    in g_hat (a sweep of v . g_hat through 0 by steps of h moves it by at
+    most h / sign_band) and odd in it; the same under (u, v) -> (-u, -v)
+    (grad sigma = u^T H v kept)."""
+    d = only(near_type1("puma_elbow+0.05"), TYPE1)
+    g_hat = unit(d.grad_sigma)
+    perp = unit(g_hat - (g_hat @ d.v) * d.v)
+    xs = np.linspace(-0.2, 0.2, 401)
+    motions = []
+    for x in xs:
+        g = x * d.v + math.sqrt(1 - x * x) * perp  # unit, v . g = x
+        m = type1_motion(d, g, T1.sign_band)
+        np.testing.assert_allclose(
+            m, min(max(x / T1.sign_band, -1), 1) * d.v, atol=1e-12
+        )
+        np.testing.assert_allclose(type1_motion(d, -g, T1.sign_band), -m, atol=1e-12)
+        flipped = dataclasses.replace(d, u=-d.u, v=-d.v)
+        np.testing.assert_allclose(
+            type1_motion(flipped, g, T1.sign_band), m, atol=1e-12
+        )
+        motions.append(m)
+    h = xs[1] - xs[0]
+    steps = np.linalg.norm(np.diff(motions, axis=0), axis=1)
+    assert np.max(steps) <= h / T1.sign_band * (1 + 1e-9)
+    assert np.linalg.norm(motions[200]) < 1e-12  # v . g_hat = 0: no motion
 
 
 @pytest.mark.parametrize("key", NEAR_TYPE1)
@@ -424,10 +496,10 @@ def test_at_type1_inputs_are_exactly_singular(key):
 
 
 def expected_away_at(case, d, F, params=T1):
-    g_hat = unit(d.grad_sigma)
-    k = int(np.argmax(np.abs(g_hat)))
+    k = int(np.argmax(np.abs(d.grad_sigma)))
+    m = along_v(d, params)
     eta = w(abs(d.u @ F) / params.f_max, params.beta_force)
-    qd_d = params.v_max * eta * params.crossing_side * np.sign(g_hat[k]) * g_hat
+    qd_d = params.v_max * eta * params.crossing_side * np.sign(m[k]) * m
     return eta, qd_d
 
 
@@ -459,10 +531,10 @@ def test_type1_at_the_singularity_away_crosses_on_the_chosen_side(key, crossing_
     np.testing.assert_allclose(t.qd_desired, qd_d, atol=1e-12)
     assert t.gamma == pytest.approx(d.v @ (-T1.kv * (case.rq.v - qd_d)), abs=1e-12)
     # Documented convention: the joint with the largest |grad sigma| (the
-    # elbow) moves in the crossing_side direction, along +-grad sigma.
+    # elbow) moves in the crossing_side direction, along +-v_s.
     k = ELBOW[case.name]
     assert np.sign(t.qd_desired[k]) == crossing_side
-    assert abs(unit(t.qd_desired) @ unit(d.grad_sigma)) == pytest.approx(1, abs=1e-12)
+    assert abs(unit(t.qd_desired) @ d.v) == pytest.approx(1, abs=1e-12)
     # Physically (forward kinematics, no Hessian): a step along qd_d
     # increases sigma_6 from 0 and retracts the wrist toward the shoulder
     # (second order: ~ 0.5 0.02^2 0.4 m ~ 1e-4 m).
@@ -568,13 +640,16 @@ def test_type1_at_the_singularity_with_crossing_side_0_leaves_toward_more_room(k
     F = 1.2 * np.r_[-case.outward, 0.1, 0.0, -0.2]  # pull inward: retract
     t = run_type1(case, d, F)  # T1: crossing_side 0
     assert T1.crossing_side == 0 and not t.toward
-    g = unit(d.grad_sigma)
-    plus = walked_headroom(g, case.q, info.q_lower, info.q_upper)
-    minus = walked_headroom(-g, case.q, info.q_lower, info.q_upper)
+    # The motion is along +-v_s (signed like grad sigma's part on it).
+    m = unit(along_v(d))
+    plus = walked_headroom(m, case.q, info.q_lower, info.q_upper)
+    minus = walked_headroom(-m, case.q, info.q_lower, info.q_upper)
     assert abs(plus - minus) > 0.05
     side = 1.0 if plus > minus else -1.0
     eta, _ = expected_away_at(case, d, F, dataclasses.replace(T1, crossing_side=1))
-    np.testing.assert_allclose(t.qd_desired, side * T1.v_max * eta * g, atol=1e-12)
+    np.testing.assert_allclose(
+        t.qd_desired, side * T1.v_max * eta * along_v(d), atol=1e-12
+    )
     # Without q and the limits crossing_side 0 cannot decide.
     with pytest.raises(ValueError, match="crossing_side"):
         type1_task(
@@ -645,6 +720,10 @@ def test_blended_type1_is_continuous_in_sigma(key, inward):
     tasks = [run_blended(case, dataclasses.replace(d, sigma=x), F) for x in sweep]
     gamma = np.array([t.gamma for t in tasks])
     qd_d = np.array([t.qd_desired for t in tasks])
+    # Both branches command along v_s (``type1_motion``), so the blend does
+    # too: the row v_s^T N_ns sees the whole blended speed.
+    for x in qd_d:
+        np.testing.assert_allclose(x, (x @ d.v) * d.v, atol=1e-12)
     g_zero, g_normal = gamma[0], gamma[-1]
     if inward:
         # Away: the branches differ (eq. 16's alignment speed against eq.
@@ -767,9 +846,9 @@ def test_type2_value_is_continuous_when_the_command_crosses_zero_along_u(key):
     previous = None
     for t in np.arange(-0.2, 0.2 + h / 2, h):
         F = F_perp + t * d.u
-        side = type2_side(d, F, rotation, np.zeros_like(rotation))
-        assert side == initial_type2_side(d, F)
-        qd_d = run_type2(case, d, F, side).qd_desired
+        side = type2_side(d, F, rotation, np.zeros_like(rotation), T2)
+        assert side.applied == side.committed == initial_type2_side(d, F)
+        qd_d = run_type2(case, d, F, side.applied).qd_desired
         if previous is not None:
             step = np.linalg.norm(qd_d - previous)
             bound = T2.v_max * slope * h / max(np.linalg.norm(F_perp), 1.0)
@@ -777,8 +856,19 @@ def test_type2_value_is_continuous_when_the_command_crosses_zero_along_u(key):
         previous = qd_d
 
 
+def sides(d, F, rotation, previous, sigma):
+    """(applied, committed) of ``type2_side`` with the direction's sigma
+    set to ``sigma`` (the robot state otherwise unchanged)."""
+    r = type2_side(d_at(d, sigma), F, rotation, previous, T2)
+    return r.applied, r.committed
+
+
+def d_at(d, sigma):
+    return dataclasses.replace(d, sigma=sigma)
+
+
 @pytest.mark.parametrize("key", TYPE2_CASES)
-def test_type2_side_continues_last_tick_s_rotation(key):
+def test_type2_side_continues_last_tick_s_rotation_at_sigma_zero(key):
     case = type2_case(key)
     d = only(case, TYPE2)
     rotation = rotation_of(case, d)
@@ -790,19 +880,123 @@ def test_type2_side_continues_last_tick_s_rotation(key):
     for F in (d.u, -d.u, d.u + rng.standard_normal(6)):
         for kept in (1.0, -1.0):
             # Last tick rotated along kept * rotation (any scale, a little of
-            # another direction mixed in): the side is kept, whatever F*_s.
+            # another direction mixed in): at sigma = 0 (eq. 19's direction
+            # 0 / 0) the side is kept, whatever F*_s.
             for scale in (1.0, 0.3, 2.5):
                 previous = scale * (kept * rotation + 0.5 * other)
-                assert type2_side(d, F, rotation, previous) == kept
+                assert sides(d, F, rotation, previous, 0.0) == (kept, kept)
         # No memory, or memory of an unrelated rotation (overlap at most
         # SIDE_MEMORY_OVERLAP of its norm): the induced acceleration's side.
         initial = 1.0 if d.u @ F >= 0 else -1.0
-        assert type2_side(d, F, rotation, np.zeros(n)) == initial
-        assert type2_side(d, F, rotation, other) == initial
+        assert sides(d, F, rotation, np.zeros(n), 0.0) == (initial, initial)
+        assert sides(d, F, rotation, other, 0.0) == (initial, initial)
         just_below = SIDE_MEMORY_OVERLAP * 0.99 * rotation + other
-        assert type2_side(d, F, rotation, -just_below) == initial
+        assert sides(d, F, rotation, -just_below, 0.0) == (initial, initial)
         just_above = SIDE_MEMORY_OVERLAP * 1.5 * rotation + other
-        assert type2_side(d, F, rotation, -just_above) == -1.0
+        assert sides(d, F, rotation, -just_above, 0.0) == (-1.0, -1.0)
+        assert remembered_type2_side(rotation, -just_above) == -1.0
+        assert remembered_type2_side(rotation, -just_below) is None
+
+
+@pytest.mark.parametrize("key", TYPE2_CASES)
+def test_type2_side_is_that_of_eq19_away_from_sigma_zero(key):
+    """From sigma = side_band on, the side is sign(F*_s) (eq. 19: the
+    direction of qdd_s = A^-1 J_s|ns^T F*_s) whatever the memory, and the
+    memory takes it; in the band it is b sign(F*_s) + (1 - b) remembered,
+    b = w(sigma / side_band), and the memory keeps the remembered side."""
+    case = type2_case(key)
+    d = only(case, TYPE2)
+    rotation = rotation_of(case, d)
+    rng = np.random.default_rng(11)
+    for F in (d.u, -d.u, d.u + rng.standard_normal(6)):
+        induced = 1.0 if d.u @ F >= 0 else -1.0
+        # The literal eq. (19) direction at sigma > 0: A^-1 (sigma v^T N_ns)^T
+        # F*_s has the side sign(F*_s) relative to the unit rotation.
+        literal = case.rq.A_inv @ (0.02 * d.v @ case.split.N_ns) * (d.u @ F)
+        assert np.sign(literal @ rotation) == induced
+        for remembered in (induced, -induced):
+            previous = 0.7 * remembered * rotation
+            for sigma in (T2.side_band, 2 * T2.side_band, 1.0):
+                assert sides(d, F, rotation, previous, sigma) == (induced, induced)
+            for x in (0.1, 0.5, 0.9):
+                b = w(x, T2.side_beta)
+                applied, committed = sides(d, F, rotation, previous, x * T2.side_band)
+                assert applied == pytest.approx(
+                    b * induced + (1 - b) * remembered, abs=1e-15
+                )
+                assert committed == remembered
+                assert abs(applied) <= 1.0
+
+
+@pytest.mark.parametrize("key", TYPE2_CASES)
+def test_type2_side_and_value_are_continuous_across_the_side_band(key):
+    """A sweep of sigma over [0, 1.2 side_band] with the memory opposite
+    to sign(F*_s): the applied side goes from the remembered to the induced
+    one by steps of at most 2 w'_max h / side_band, and qd_d and gamma with
+    it; the committed side switches only where the applied side already
+    equals it (so the next tick's memory changes nothing)."""
+    case = type2_case(key)
+    d = only(case, TYPE2)
+    rotation = rotation_of(case, d)
+    F = 1.5 * d.u + 0.2 * np.random.default_rng(12).standard_normal(6)
+    induced = 1.0 if d.u @ F >= 0 else -1.0
+    previous = -induced * rotation
+    sweep = np.linspace(0.0, 1.2 * T2.side_band, 241)
+    got = [sides(d, F, rotation, previous, x) for x in sweep]
+    applied = np.array([a for a, _ in got])
+    committed = np.array([c for _, c in got])
+    assert applied[0] == -induced and applied[-1] == induced
+    h = sweep[1] - sweep[0]
+    slope = blend_slope(T2.side_beta) / T2.side_band
+    assert np.max(np.abs(np.diff(applied))) <= 2 * slope * h * (1 + 1e-9)
+    assert np.all(np.diff(applied) * induced >= -1e-15)  # monotone
+    switch = np.flatnonzero(committed != committed[0])
+    assert committed[0] == -induced and len(switch)
+    assert np.all(applied[switch] == induced)
+    assert np.all(committed[switch] == induced)
+    tasks = [
+        run_type2(case, d_at(d, x), F, a) for x, a in zip(sweep, applied, strict=True)
+    ]
+    qd_d = np.array([t.qd_desired for t in tasks])
+    gamma = np.array([t.gamma for t in tasks])
+    speed = T2.v_max * tasks[0].eta
+    assert speed > 0.1 * T2.v_max
+    assert np.max(np.linalg.norm(np.diff(qd_d, axis=0), axis=1)) <= (
+        2 * speed * slope * h * (1 + 1e-9)
+    )
+    assert np.max(np.abs(np.diff(gamma))) <= (
+        2 * T2.kv * speed * abs(d.v @ rotation) * slope * h * (1 + 1e-9) + 1e-12
+    )
+
+
+@pytest.mark.parametrize("key", TYPE2_CASES)
+def test_type2_value_is_continuous_when_F_s_crosses_zero_inside_the_band(key):
+    """Inside the band with memory, sign(F*_s) steps the applied side by 2b
+    where F*_s crosses 0, but eq. (19)'s speed w(|c|) is 0 there: qd_d
+    changes by at most 2 v_max w'(0) h / max(|F*|, floor) per step h of
+    F*_s."""
+    case = type2_case(key)
+    d = only(case, TYPE2)
+    rotation = rotation_of(case, d)
+    rng = np.random.default_rng(13)
+    F_perp = rng.standard_normal(6)
+    F_perp -= (d.u @ F_perp) * d.u
+    h = 1e-3
+    slope = blend_slope(T2.beta)
+    for remembered in (1.0, -1.0):
+        previous = remembered * rotation
+        inside = d_at(d, 0.5 * T2.side_band)
+        qd, side = [], []
+        for t in np.arange(-0.2, 0.2 + h / 2, h):
+            F = F_perp + t * d.u
+            s = type2_side(inside, F, rotation, previous, T2)
+            assert s.committed == remembered
+            side.append(s.applied)
+            qd.append(run_type2(case, inside, F, s.applied).qd_desired)
+        assert max(side) - min(side) > 1.0  # the side does step
+        bound = 2 * T2.v_max * slope * h / max(np.linalg.norm(F_perp), 1.0)
+        steps = np.linalg.norm(np.diff(np.array(qd), axis=0), axis=1)
+        assert np.max(steps) <= bound * (1 + 1e-6) + 1e-12
 
 
 @pytest.mark.parametrize("key", TYPE2_CASES)
@@ -896,7 +1090,8 @@ def test_type2_initial_side_follows_the_induced_acceleration(key):
 # ------------------------------------------------------- parameter checks
 
 TYPE1_FIELDS = ("v_max", "f_max", "beta_lambda", "beta_force", "beta_alignment",
-                "kv", "virtual_step", "zero_band", "beta_zero")  # fmt: skip
+                "kv", "virtual_step", "zero_band", "beta_zero",
+                "sign_band")  # fmt: skip
 BAD_VALUES = [0, 0.0, -1.0, math.nan, math.inf]
 
 
@@ -927,7 +1122,7 @@ def test_type2_params_refuse_a_bad_alignment_floor(bad):
 
 
 @pytest.mark.parametrize("bad", BAD_VALUES)
-@pytest.mark.parametrize("field", ["v_max", "beta", "kv"])
+@pytest.mark.parametrize("field", ["v_max", "beta", "kv", "side_band", "side_beta"])
 def test_type2_params_refuse_non_positive_values(field, bad):
     with pytest.raises(ValueError, match=rf"Type2Params\.{field}"):
         Type2Params(**{field: bad})

@@ -16,6 +16,7 @@ from pydrake.systems.framework import PortDataType
 from robot_cases import robot_plant
 
 from singularity_osc.core import osc
+from singularity_osc.core.blending import blend
 from singularity_osc.core.classification_blend import (
     ClassifierMemory,
     TickClassification,
@@ -61,6 +62,8 @@ POSES = {
     # sigma = 0 exactly (to round-off): the at-singularity branch.
     "puma_elbow_lock": ("puma560", np.array(PUMA_POSES["elbow_lock"])),
     "puma_wrist_lock": ("puma560", np.array(PUMA_POSES["wrist_lock"])),
+    # Type 2 at sigma = 0.0058, inside Type2Params.side_band (0.01).
+    "puma_wrist_lock+0.02": ("puma560", offset(PUMA_POSES["wrist_lock"], 4, 0.02)),
     # Two zero singular values: one Type 1 and one Type 2 direction.
     "puma_double": ("puma560", np.array(PUMA_POSES["elbow_wrist_double"])),
     "panda_regular": ("panda", np.array(Q_READY)),
@@ -165,13 +168,15 @@ def expected_type2(x: Inputs, F, previous=None):
         for i, d in enumerate(corner.directions):
             if corner.share > 0 and corner.type1_shares[i] < 1:
                 rotation = rotation_direction(d, x.rq.A_inv, corner.split.N_ns)
+                side = type2_side(d, F, rotation, previous, p.type2)
                 tasks.append(
                     type2_task(
                         d,
                         F_star=F,
                         qd=x.rq.v,
                         rotation=rotation,
-                        side=type2_side(d, F, rotation, previous),
+                        side=side.applied,
+                        committed_side=side.committed,
                         params=p.type2,
                     )
                 )
@@ -191,11 +196,12 @@ def assert_same_tasks(got, expected):
             if a is None:
                 continue
             assert isinstance(a, SjsTask)
-            assert (a.slot, a.kind, a.toward, a.side) == (
+            assert (a.slot, a.kind, a.toward, a.side, a.committed_side) == (
                 b.slot,
                 b.kind,
                 b.toward,
                 b.side,
+                b.committed_side,
             )
             # The system calls the same function on the same inputs: bit-equal.
             np.testing.assert_array_equal(a.qd_desired, b.qd_desired)
@@ -279,13 +285,17 @@ def test_type2_side_continues_last_ticks_rotation(key):
     simulator, context = fixed(dut, x)
     first = dut.get_output_port_tasks().Eval(context)
     advance(simulator)
-    # The memory: the share-weighted sum of side x rotation of the tick.
+    # The memory: the share-weighted sum of committed side x rotation of
+    # the tick.
     memory = np.zeros(x.info.num_joints)
     for corner, tasks in zip(x.tick.corners, first, strict=True):
         for i, t in enumerate(tasks):
             if t is not None:
                 memory += (
-                    corner.share * (1 - corner.type1_shares[i]) * t.side * t.rotation
+                    corner.share
+                    * (1 - corner.type1_shares[i])
+                    * t.committed_side
+                    * t.rotation
                 )
     np.testing.assert_allclose(
         context.get_discrete_state(0).value(), memory, atol=1e-15
@@ -293,9 +303,14 @@ def test_type2_side_continues_last_ticks_rotation(key):
     # With the command reversed, the side is still last tick's.
     dut.GetInputPort("task_command").FixValue(context, -F_STAR)
     second = dut.get_output_port_tasks().Eval(context)
+    # (At these postures sigma is ~1e-15, not 0: the applied side is the
+    # remembered one to ~1e-14, Type2Params.side_band.)
     sides_first = [t.side for c in first for t in c if t is not None]
     sides_second = [t.side for c in second for t in c if t is not None]
-    assert sides_first and sides_second == sides_first
+    assert sides_first
+    np.testing.assert_allclose(sides_second, sides_first, atol=1e-9)
+    committed = [t.committed_side for c in second for t in c if t is not None]
+    assert committed == [t.committed_side for c in first for t in c if t is not None]
     assert_same_tasks(second, expected_type2(x, -F_STAR, previous=memory))
     # A fresh system picks the side of the reversed command.
     fresh = type2(x)
@@ -306,7 +321,51 @@ def test_type2_side_continues_last_ticks_rotation(key):
         for t in c
         if t is not None
     ]
-    assert flipped == [-s for s in sides_first]
+    np.testing.assert_allclose(flipped, [-s for s in sides_first], atol=1e-9)
+
+
+def type2_tasks_of(dut, context):
+    return [t for c in dut.get_output_port_tasks().Eval(context) for t in c if t]
+
+
+@pytest.mark.parametrize("band", ["inside", "beyond"])
+def test_type2_side_follows_F_s_away_from_sigma_zero(band):
+    """A Type 2 direction at sigma = 0.0058: with side_band below it (b =
+    1) the side of a reversed command is its own sign(F*_s) (eq. 19), not
+    last tick's, and the memory takes it; with the default band (0.01) the
+    side is b sign(F*_s) + (1 - b) last tick's and the memory keeps last
+    tick's (``core.strategies.type2_side``)."""
+    x = inputs("puma_wrist_lock+0.02")
+    p = params(x.name).type2
+    if band == "beyond":
+        p = dataclasses.replace(p, side_band=0.004)
+    dut = Type2Strategy(x.info.num_joints, p, DT)
+    simulator, context = fixed(dut, x)
+    first = type2_tasks_of(dut, context)
+    corner = x.tick.corners[x.tick.primary]
+    (d,) = [d for d in corner.directions if d.kind == 2]
+    assert first and 0.004 < d.sigma < 0.01 == params(x.name).type2.side_band
+    induced = 1.0 if d.u @ F_STAR >= 0 else -1.0
+    assert [t.side for t in first] == [induced] * len(first)
+    advance(simulator)
+    dut.GetInputPort("task_command").FixValue(context, -F_STAR)
+    second = type2_tasks_of(dut, context)
+    b = blend(d.sigma / p.side_band, p.side_beta)
+    if band == "beyond":
+        assert b == 1.0
+        assert [(t.side, t.committed_side) for t in second] == [
+            (-induced, -induced)
+        ] * len(second)
+    else:
+        assert 0.5 < b < 1.0
+        for t in second:
+            assert t.side == pytest.approx(-b * induced + (1 - b) * induced)
+            assert t.committed_side == induced
+        previous = context.get_discrete_state(0).value()
+        assert_same_tasks(
+            dut.get_output_port_tasks().Eval(context),
+            expected_type2(x, -F_STAR, previous=previous),
+        )
 
 
 @pytest.mark.parametrize("cls", [Type1Strategy, Type2Strategy])

@@ -463,12 +463,10 @@ class Type2Side:
     Attributes:
         applied: in [-1, 1], the side eq. (19)'s desired velocity uses.
         committed: +-1, the side the memory keeps for the next tick.
-        weight: b = w_beta(sigma / side_band), the induced side's share.
     """
 
     applied: float
     committed: float
-    weight: float
 
 
 def type2_side(
@@ -502,11 +500,9 @@ def type2_side(
     induced = initial_type2_side(direction, F_star)
     remembered = remembered_type2_side(rotation, previous_rotation)
     b = float(blend(direction.sigma / params.side_band, params.side_beta))
-    if remembered is None:
-        return Type2Side(induced, induced, b)
-    if b >= 1.0:
-        return Type2Side(induced, induced, b)
-    return Type2Side(b * induced + (1.0 - b) * remembered, remembered, b)
+    if remembered is None or b >= 1.0:
+        return Type2Side(induced, induced)
+    return Type2Side(b * induced + (1.0 - b) * remembered, remembered)
 
 
 def strategy_gamma(type1_share: float, type1, type2) -> float:

@@ -207,6 +207,19 @@ def largest_torque_step(tau, inside, types, saturated, dt: float) -> dict:
     }
 
 
+def steps_over_rate(
+    tau: np.ndarray, rate_step, tolerance: float = RATE_LIMIT_TOLERANCE
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(steps, finite, over)`` of a torque log (rows are ticks): the
+    per-tick change ``|tau[k+1] - tau[k]|``, where it is finite, and where
+    it is finite and above ``rate_step + tolerance`` [N m per tick, per
+    joint]."""
+    n = tau.shape[1]
+    steps = np.abs(np.diff(tau, axis=0)) if len(tau) > 1 else np.zeros((0, n))
+    finite = np.isfinite(steps)
+    return steps, finite, finite & (steps > np.asarray(rate_step) + tolerance)
+
+
 def command_steps(
     t, tau_cmd, rate_step, inside, types, clipped, *, tolerance=RATE_LIMIT_TOLERANCE
 ) -> dict:
@@ -220,9 +233,7 @@ def command_steps(
     limits). With no finite step: zeros, and no joint (None), time NaN and
     event ""."""
     n = tau_cmd.shape[1]
-    steps = np.abs(np.diff(tau_cmd, axis=0)) if len(tau_cmd) > 1 else np.zeros((0, n))
-    finite = np.isfinite(steps)
-    over = finite & (steps > np.asarray(rate_step) + tolerance)
+    steps, finite, over = steps_over_rate(tau_cmd, rate_step, tolerance)
     p999 = np.zeros(n)
     peak = np.zeros(n)
     for j in range(n):
@@ -443,14 +454,12 @@ def summarize_log(
         "rate_bound_ticks": int(
             np.count_nonzero(np.any(log["rate_limit_active"] > 0.5, axis=1))
         ),
-        "law_over_limit_ticks": command_steps(
-            t,
-            log["osc_torque"],
-            robot.torque_rate_limit * dt,
-            inside,
-            types,
-            log["torque_saturated"] > 0.5,
-        )["command_over_limit_ticks"],
+        "law_over_limit_ticks": int(
+            np.any(
+                steps_over_rate(log["osc_torque"], robot.torque_rate_limit * dt)[2],
+                axis=1,
+            ).sum()
+        ),
         "rate_limited_ticks_per_joint": [
             int(c) for c in np.count_nonzero(rate_limited, axis=0)
         ],

@@ -10,6 +10,7 @@ from pydrake.systems.framework import Context, LeafSystem, State, ValueProducer
 from singularity_osc.core.constraints import JointLimitParams, constrained_acceleration
 from singularity_osc.core.conventions import CONTROL_PERIOD
 from singularity_osc.core.validation import require_positive, require_positive_vector
+from singularity_osc.systems.last_applied import after_tick, last_applied
 from singularity_osc.systems.validation import eval_finite, eval_robot_quantities
 
 
@@ -203,11 +204,7 @@ class JointLimits(LeafSystem):
         if self._step is None:
             return None
         state = context.get_discrete_state(self._last).value()
-        if self._applied.HasValue(context):
-            applied = eval_finite(self._applied, context)
-        else:
-            applied = state[1:]
-        return applied if state[0] >= 0.5 else None
+        return last_applied(self._applied, context, state)
 
     def _calc_result(self, context: Context, value: AbstractValue) -> None:
         rq = eval_robot_quantities(self._robot_quantities, context, self._n)
@@ -247,7 +244,6 @@ class JointLimits(LeafSystem):
         )
 
     def _update(self, context: Context, state: State) -> None:
-        x = np.empty(1 + self._n)
-        x[0] = 1.0
-        x[1:] = self._result.Eval(context)[0]
-        state.get_mutable_discrete_state(self._last).SetFromVector(x)
+        state.get_mutable_discrete_state(self._last).SetFromVector(
+            after_tick(self._result.Eval(context)[0])
+        )

@@ -14,6 +14,7 @@ from pydrake.systems.framework import (
 from singularity_osc.core.conventions import CONTROL_PERIOD
 from singularity_osc.core.rate_limit import limit_rate
 from singularity_osc.core.validation import require_positive, require_positive_vector
+from singularity_osc.systems.last_applied import after_tick, last_applied
 from singularity_osc.systems.validation import eval_finite
 
 
@@ -62,7 +63,6 @@ class TorqueRateLimiter(LeafSystem):
         self._step = max_rate * control_period
         self._command = self.DeclareVectorInputPort("torque_command", n)
         self._applied = self.DeclareVectorInputPort("applied_actuation", n)
-        self._n = n
         # [started, last output (n)]
         self._state = self.DeclareDiscreteState(1 + n)
         self.DeclarePeriodicUnrestrictedUpdateEvent(control_period, 0.0, self._update)
@@ -111,18 +111,13 @@ class TorqueRateLimiter(LeafSystem):
     def _calc_limited(self, context: Context, value) -> None:
         command = eval_finite(self._command, context)
         state = context.get_discrete_state(self._state).value()
-        # Read (and checked) at every tick, the first included.
-        if self._applied.HasValue(context):
-            applied = eval_finite(self._applied, context)
-        else:
-            applied = state[1:]
-        if state[0] < 0.5:
+        applied = last_applied(self._applied, context, state)
+        if applied is None:
             value.set_value((command, np.zeros(len(command), dtype=bool)))
             return
         value.set_value(limit_rate(command, applied, self._step))
 
     def _update(self, context: Context, state: State) -> None:
-        x = np.empty(1 + self._n)
-        x[0] = 1.0
-        x[1:] = self._limited.Eval(context)[0]
-        state.get_mutable_discrete_state(self._state).SetFromVector(x)
+        state.get_mutable_discrete_state(self._state).SetFromVector(
+            after_tick(self._limited.Eval(context)[0])
+        )

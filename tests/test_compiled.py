@@ -104,19 +104,24 @@ PROBE = (
 )
 
 
-def probe(**env) -> list[str]:
-    environment = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA")}
-    environment.pop("SINGULARITY_OSC_CACHE_DIR", None)
-    environment.update(env)
-    environment["PYTHONPATH"] = PACKAGE_PARENT
+def run_python(code: str, environment: dict) -> list[str]:
+    """The words ``code`` prints, run in a fresh interpreter."""
+    environment = dict(environment, PYTHONPATH=PACKAGE_PARENT)
     out = subprocess.run(
-        [sys.executable, "-c", PROBE],
+        [sys.executable, "-c", code],
         env=environment,
         capture_output=True,
         text=True,
         check=True,
     )
     return out.stdout.split()
+
+
+def probe(**env) -> list[str]:
+    environment = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA")}
+    environment.pop("SINGULARITY_OSC_CACHE_DIR", None)
+    environment.update(env)
+    return run_python(PROBE, environment)
 
 
 def test_cache_folder_defaults_to_the_users_cache(monkeypatch, tmp_path):
@@ -165,12 +170,5 @@ def test_disable_jit_runs_the_python():
         "L, A_inv = rq.cholesky_and_inverse(np.diag([4.0, 9.0]));"
         "print(type(rq._cholesky_and_inverse).__name__, L[1, 1], A_inv[0, 0])"
     )
-    environment = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=PACKAGE_PARENT)
-    out = subprocess.run(
-        [sys.executable, "-c", code],
-        env=environment,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    assert out.stdout.split() == ["function", "3.0", "0.25"]
+    out = run_python(code, dict(os.environ, NUMBA_DISABLE_JIT="1"))
+    assert out == ["function", "3.0", "0.25"]

@@ -3,9 +3,9 @@
 ``jit(*signatures)`` is ``numba.njit(cache=True)`` with two differences:
 
 - The compiled code is cached under the user's cache folder,
-  ``compiled_cache_dir()`` (``$SINGULARITY_OSC_CACHE_DIR/numba``, else
-  ``$XDG_CACHE_HOME/singularity_osc/numba``, else
-  ``~/.cache/singularity_osc/numba``), not next to the sources: an install
+  ``compiled_cache_dir()`` (``numba`` in ``models.user_cache``'s folder:
+  ``$SINGULARITY_OSC_CACHE_DIR``, else ``$XDG_CACHE_HOME/singularity_osc``,
+  else ``~/.cache/singularity_osc``), not next to the sources: an install
   into a read-only site-packages still caches, and every process (the test
   suite's, the campaign's workers) loads what the first one compiled instead
   of compiling again. A ``NUMBA_CACHE_DIR`` set by the user wins. Only the
@@ -33,6 +33,8 @@ import numba
 from numba import types
 from numba.core import config as _numba_config
 
+from singularity_osc.models.user_cache import user_cache_dir
+
 # Argument types of the signatures: float64 vectors and matrices, C-ordered.
 VECTOR = types.float64[::1]
 MATRIX = types.float64[:, ::1]
@@ -42,12 +44,7 @@ __all__ = ["MATRIX", "VECTOR", "cache_folder", "compiled_cache_dir", "jit", "typ
 
 def compiled_cache_dir() -> Path:
     """Where the package's compiled functions are cached (module docstring)."""
-    env = os.environ.get("SINGULARITY_OSC_CACHE_DIR")
-    if env:
-        return Path(env) / "numba"
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg) if xdg else Path.home() / ".cache"
-    return base / "singularity_osc" / "numba"
+    return user_cache_dir() / "numba"
 
 
 def _writable(path: Path) -> bool:

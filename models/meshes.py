@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.multibody.parsing import PackageMap
 
+from singularity_osc.models.user_cache import user_cache_dir
+
 
 def example_robot_data_dir() -> Path:
     """The ``share/example-robot-data`` folder of the example-robot-data wheel.
@@ -40,12 +42,6 @@ def example_robot_data_dir() -> Path:
 # so files written by an older version are never reused.
 PUMA560_MESH_FORMAT = 1
 PUMA560_LINKS = tuple(f"link{i}" for i in range(7))
-
-
-def cache_dir() -> Path:
-    """``$SINGULARITY_OSC_CACHE_DIR``, else ``~/.cache/singularity_osc``."""
-    env = os.environ.get("SINGULARITY_OSC_CACHE_DIR")
-    return Path(env) if env else Path.home() / ".cache" / "singularity_osc"
 
 
 def rtb_data_puma560_dir() -> Path:
@@ -121,7 +117,7 @@ def puma560_mesh_dir() -> Path:
     version); later calls find the files and return at once.
     """
     version = importlib.metadata.version("rtb-data")
-    folder = cache_dir() / f"puma560-obj-v{PUMA560_MESH_FORMAT}-rtbdata{version}"
+    folder = user_cache_dir() / f"puma560-obj-v{PUMA560_MESH_FORMAT}-rtbdata{version}"
     missing = [name for name in PUMA560_LINKS if not (folder / f"{name}.obj").is_file()]
     if missing:
         source = rtb_data_puma560_dir()

@@ -18,6 +18,7 @@ from singularity_osc.core.robot_quantities import (
     _cholesky_and_inverse,
     cholesky_and_inverse,
 )
+from singularity_osc.models.user_cache import user_cache_dir
 
 PACKAGE_PARENT = str(Path(compiled.__file__).parents[2])
 
@@ -135,6 +136,19 @@ def test_cache_folder_defaults_to_the_users_cache(monkeypatch, tmp_path):
     )
     monkeypatch.setenv("SINGULARITY_OSC_CACHE_DIR", str(tmp_path / "x"))
     assert compiled.compiled_cache_dir() == tmp_path / "x" / "numba"
+
+
+def test_meshes_and_compiled_code_share_one_cache_folder(monkeypatch, tmp_path):
+    # One definition (models.user_cache): the PUMA's converted meshes and the
+    # compiled code moved with the same variables.
+    for name in ("SINGULARITY_OSC_CACHE_DIR", "XDG_CACHE_HOME"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))
+    for setting in ({}, {"XDG_CACHE_HOME": "xdg"}, {"SINGULARITY_OSC_CACHE_DIR": "o"}):
+        for name, value in setting.items():
+            monkeypatch.setenv(name, str(tmp_path / value))
+        assert compiled.compiled_cache_dir().parent == user_cache_dir()
+        assert str(user_cache_dir()).startswith(str(tmp_path))
 
 
 def test_a_second_process_loads_the_cache_instead_of_compiling(tmp_path):

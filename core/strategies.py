@@ -12,15 +12,27 @@ sigma_i v_s^T N_ns``; its direction, ``sign(F*_s) A^-1 N_ns^T v_s``, does not
 depend on sigma_i and stays defined at sigma_i = 0 where the product itself is
 0 (reading notes section 4). Both strategies use that direction.
 
-Two departures from the equations as written, each measured on the PUMA
+Three departures from the equations as written, each measured on a
 campaign (``analysis.campaign``, seed 0, 4 s, paper controller):
 
 - Type 1 (eq. 16) commands its speed along ``v_s`` (signed like grad sigma's
   component on it, ``type1_motion``), not along grad sigma: the row
   ``J_sjs = v_s^T N_ns`` of eq. (14) only controls the ``v_s`` part of the
   desired velocity, which along grad sigma is ``v_s . g_hat`` of the speed
-  (0.124 in trial 2, whose approach then went as sigma^3 and ended 2.34 mm
+  (0.124 in PUMA trial 2, whose approach then went as sigma^3 and ended 2.34 mm
   from a reachable goal).
+- Type 1 decides toward or away (eq. 15) by the rate of sigma of that
+  motion, ``(v_s . g_hat)(v_s . a_hat)`` (a_hat the unit ``qdd_s``), not by
+  ``c = g_hat . a_hat`` of eq. (16): where grad sigma is not along v_s the
+  two can disagree, and then the commanded motion along v_s went against
+  the task's own (Panda campaign seed 0, trial 0: c = -0.08 while the v_s
+  part of ``qdd_s`` raised sigma; the strategy drove against the Type 2
+  rotation it was blended with and the task stalled 2.2 mm from a
+  reachable goal). Since ``A^-1 N_ns^T`` is symmetric positive
+  semi-definite, ``v_s . a_hat`` has the sign of F*_s: the motion is along
+  ``sign(F*_s) v_s``, which moves the task along ``u_s`` with F*_s at first
+  order (``u_s^T J v_s = sigma``). Eq. (17)'s speed terms are kept (``|c|``
+  in the alignment term).
 - Type 2 (eq. 19) keeps its remembered side only where the induced direction
   is undefined (sigma -> 0); above ``Type2Params.side_band`` the side is
   sign(F*_s) as eq. (19) says (``type2_side``; trial 11 otherwise settled
@@ -82,7 +94,10 @@ class Type1Params:
             grad sigma turns perpendicular to v_s (there a motion along v_s
             does not change sigma at first order, and the strategy has no
             way to move it). Measured values are 0.68-0.78 at the test
-            postures of both elbows and 0.124 on PUMA trial 2.
+            postures of both elbows and 0.124 on PUMA trial 2. The same
+            band ramps the speed to 0 where ``v_s . a_hat`` (the part of the
+            induced acceleration the row commands) crosses 0, where the
+            toward / away decision flips (``type1_task``).
 
     ``v_max`` is 1.0 rad/s: at 0.5 the retraction of panda_type1 lagged its
     returning goal by 0.26 m (the strategy sets how fast the arm leaves the
@@ -270,11 +285,16 @@ def type1_task(
 ) -> SjsTask:
     """Eqs. (15)-(18) for one Type 1 direction.
 
-    Off the exact singularity, ``sign(c_i)`` (eq. 16) decides toward (c < 0,
-    sigma would decrease) or away; ``direction.grad_sigma`` is the gradient
-    of sigma (the classifier gives it the sign of ``u^T J v``). The desired
-    velocity is ``v_max eta sign(c_i)`` times ``type1_motion`` (along v_s,
-    not along grad sigma as eq. 16 writes it: the module docstring).
+    Off the exact singularity, the rate of sigma of the induced
+    acceleration's part along v_s decides toward (``(v_s . g_hat)(v_s .
+    a_hat) < 0``, sigma would decrease) or away, where eq. (16) takes the
+    sign of ``c_i = g_hat . a_hat`` (the module docstring);
+    ``direction.grad_sigma`` is the gradient of sigma (the classifier gives
+    it the sign of ``u^T J v``). The desired velocity is ``v_max eta`` times
+    ``type1_motion`` (along v_s, not along grad sigma as eq. 16 writes it),
+    signed so that sigma moves as decided, and ramped to 0 where ``|v_s .
+    a_hat|`` falls below ``sign_band``. ``c_i`` is returned and sets eq.
+    (17)'s alignment term.
 
     At the singularity (``direction.at_zero``: sigma below the classifier's
     zero tolerance) every motion along
@@ -325,12 +345,19 @@ def type1_task(
         g_hat = g / g_norm
         a_hat = induced_acceleration_direction(direction, F_star, A_inv, N_ns)
         c = float(g_hat @ a_hat)
-        toward = c < 0.0
+        # Toward or away by the part of qdd_s that the row v_s^T N_ns
+        # commands, (v_s . a_hat) v_s: its rate of sigma has the sign of
+        # (v_s . g_hat)(v_s . a_hat), not of c (module docstring).
+        along = float(direction.v @ a_hat)
+        toward = float(direction.v @ g_hat) * along < 0.0
         eta = min(force, blend(abs(c), params.beta_alignment))
         if toward:
             eta = min(eta, blend(direction.lam / lambda_min, params.beta_lambda))
         motion = type1_motion(direction, g_hat, params.sign_band)
-        qd_desired = (params.v_max * eta * (-1.0 if toward else 1.0)) * motion
+        # The decision flips where v_s . a_hat crosses 0: ramp the speed to 0
+        # there as type1_motion does where v_s . g_hat does.
+        ramp = min(abs(along) / params.sign_band, 1.0)
+        qd_desired = (params.v_max * eta * ramp * (-1.0 if toward else 1.0)) * motion
     gamma = float(direction.v @ (-params.kv * (qd - qd_desired)))
     return SjsTask(
         direction.slot, 1, direction.v, qd_desired, gamma, float(eta), c, toward

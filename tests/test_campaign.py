@@ -203,6 +203,21 @@ def test_run_trial_is_deterministic_and_reuses_the_built_loop():
         dut.run_trial("puma560", 5, 0, 0.05, "pid")
 
 
+def test_panda_trial_0_of_seed_0_reaches_its_goal():
+    """A goal that the paper controller missed by 2.2 mm (in the
+    neighbourhood the whole run, on the Type 1 / Type 2 border): Type 1
+    decided toward / away by c = g_hat . a_hat, which had the opposite sign
+    of the rate of sigma of the motion along v_s it commands, and drove
+    against the Type 2 rotation it was blended with (``core.strategies``
+    docstring). Fails on the previous rule (measured: 2.19 mm)."""
+    trial = dut.run_trial("panda", 0, 0)
+    assert trial["goal_reachable"] and trial["crossed_neighbourhood"]
+    assert set(trial["singular_types_seen"]) == {1, 2}
+    assert trial["goal_reached"], trial["final_position_error"]
+    assert trial["command_over_limit_ticks"] == trial["law_over_limit_ticks"] == 0
+    assert trial["max_velocity_ratio"] < 1.0
+
+
 TASK_KEYS = (
     "robot",
     "seed",

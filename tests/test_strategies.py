@@ -265,19 +265,25 @@ def along_v(d, params=T1):
 
 def expected_type1_near(case, d, F, params=T1):
     """Eqs. (15)-(18) off the singularity, from the literal eq. (16), with
-    the speed along v_s (``along_v``) instead of grad sigma."""
+    the speed along v_s (``along_v``) instead of grad sigma, and toward /
+    away decided by the rate of sigma of qdd_s's part along v_s, the part
+    the row v_s^T N_ns commands (``core.strategies`` docstring), the speed
+    ramped to 0 below |v . a_hat| = sign_band."""
     rq = case.rq
     F_s = float(d.u @ F)
     qdd_s = rq.A_inv @ (d.u @ rq.J @ case.split.N_ns) * F_s
     g_hat = unit(d.grad_sigma)
-    c = float(g_hat @ unit(qdd_s))
-    toward = c < 0
+    a_hat = unit(qdd_s)
+    c = float(g_hat @ a_hat)
+    rate = float(d.v @ g_hat) * float(d.v @ a_hat)
+    toward = rate < 0
     terms = [w(abs(F_s) / params.f_max, params.beta_force),
              w(abs(c), params.beta_alignment)]  # fmt: skip
     if toward:
         terms.append(w(d.lam / case.classification.lambda_min, params.beta_lambda))
     eta = min(terms)
-    qd_d = params.v_max * eta * along_v(d, params) * np.sign(c)
+    ramp = min(abs(d.v @ a_hat) / params.sign_band, 1.0)
+    qd_d = params.v_max * eta * ramp * along_v(d, params) * np.sign(rate)
     gamma = float(d.v @ (-params.kv * (rq.v - qd_d)))
     return dict(toward=toward, c=c, eta=eta, qd_d=qd_d, gamma=gamma)
 
@@ -295,7 +301,7 @@ def test_type1_near_the_singularity_follows_eqs_15_to_18(key, direction, magnitu
     e = expected_type1_near(case, d, F)
     # Pushing the arm outward asks it to straighten: toward the singularity.
     assert t.toward is (direction == "outward") is e["toward"]
-    assert (t.c < 0) is t.toward
+    assert (t.c < 0) is t.toward  # c and the v_s part agree at these poses
     assert t.kind == 1 and t.slot == d.slot
     np.testing.assert_array_equal(t.v, d.v)
     # Same formulas, re-evaluated: round-off only (1e-9: J^T u vs sigma v).
@@ -429,6 +435,78 @@ def test_type1_near_is_invariant_to_a_sign_flip_of_the_pair(key):
         # gamma = v^T (...) flips with v; J_sjs = v^T N_ns flips with it, so
         # J_sjs^T Lambda_sjs gamma does not.
         assert a.gamma == pytest.approx(-b.gamma, abs=1e-12)
+
+
+@pytest.mark.parametrize("key", NEAR_TYPE1)
+def test_v_part_of_the_induced_acceleration_has_the_sign_of_the_force(key):
+    """``A^-1 N_ns^T`` is symmetric positive semi-definite, so ``v . a_hat``
+    has the sign of F*_s: Type 1's motion along v_s follows the task force
+    (``core.strategies`` docstring), whatever grad sigma does."""
+    case = near_type1(key)
+    d = only(case, TYPE1)
+    P = case.rq.A_inv @ case.split.N_ns.T
+    np.testing.assert_allclose(P, P.T, atol=1e-9 * np.abs(P).max())
+    assert np.linalg.eigvalsh(0.5 * (P + P.T)).min() > -1e-9 * np.abs(P).max()
+    for F_s in (0.7, -0.7):
+        F = F_s * d.u + 0.3 * np.r_[0, 0, 0, 1.0, 0, 0]
+        a_hat = induced_acceleration_direction(d, F, case.rq.A_inv, case.split.N_ns)
+        assert np.sign(d.v @ a_hat) == np.sign(d.u @ F)
+
+
+@pytest.mark.parametrize("force_sign", [1.0, -1.0])
+@pytest.mark.parametrize("key", [k for k in NEAR_TYPE1 if k.startswith("panda")])
+def test_type1_moves_along_v_with_the_task_where_c_disagrees(key, force_sign):
+    """Where grad sigma is not along v_s, c = g_hat . a_hat (eq. 16) and the
+    rate of sigma of the motion along v_s can have opposite signs (Panda
+    campaign seed 0, trial 0). A grad sigma made so (g = v - a_hat: v . g > 0
+    and g . a_hat < 0) shows that the decision follows the motion the row
+    commands: sigma's rate along qd_d has the sign of the decision, and the
+    motion along v_s has the sign of F*_s, so that the task moves with its
+    force along u_s (u^T J v = sigma). Only on a redundant arm: with six
+    joints the null space of the five non-singular rows is one direction and
+    a_hat is +-v_s, so c and the rate always agree."""
+    case = near_type1(key)
+    d = only(case, TYPE1)
+    F = force_sign * 1.5 * d.u
+    a_hat = induced_acceleration_direction(d, F, case.rq.A_inv, case.split.N_ns)
+    along = float(d.v @ a_hat)
+    assert 0.1 < abs(along) < 0.99  # a_hat is not along v_s here
+    g = force_sign * d.v - a_hat
+    skewed = dataclasses.replace(d, grad_sigma=g)
+    g_hat = unit(g)
+    assert (d.v @ g_hat) * along > 0 and g_hat @ a_hat < 0
+    t = run_type1(case, skewed, F)
+    assert t.c == pytest.approx(float(g_hat @ a_hat), abs=1e-12)
+    assert t.c < 0 and not t.toward  # eq. (16)'s sign(c) would say toward
+    assert np.sign(d.v @ t.qd_desired) == np.sign(d.u @ F)
+    assert g @ t.qd_desired > 0  # away: sigma rises along qd_d
+    assert np.linalg.norm(t.qd_desired) > 0.05
+
+
+@pytest.mark.parametrize("key", NEAR_TYPE1)
+def test_type1_speed_is_ramped_by_the_v_part_of_the_induced_acceleration(key):
+    """Below |v . a_hat| = sign_band the speed is ramped down linearly, so
+    that the toward / away flip where v . a_hat crosses 0 is continuous: with
+    a band wider than |v . a_hat| the speed is |v . a_hat| / band of the
+    speed with the ramp saturated."""
+    case = near_type1(key)
+    d = only(case, TYPE1)
+    F = 1.5 * np.r_[case.outward, 0, 0, 0]
+    along = abs(
+        float(d.v @ induced_acceleration_direction(
+            d, F, case.rq.A_inv, case.split.N_ns
+        ))
+    )  # fmt: skip
+    full = run_type1(case, d, F)  # |v . a_hat| > sign_band: no ramp
+    assert along > T1.sign_band
+    # A wide band: the speed goes as |v . a_hat| / band; type1_motion's own
+    # ramp (|v . g_hat| / band) applies too, so compare with that alone.
+    band = 2.0
+    wide = run_type1(case, d, F, dataclasses.replace(T1, sign_band=band))
+    x_g = abs(float(d.v @ unit(d.grad_sigma)))
+    expected = np.linalg.norm(full.qd_desired) * (along / band) * (x_g / band)
+    assert np.linalg.norm(wide.qd_desired) == pytest.approx(expected, rel=1e-9)
+    assert wide.toward is full.toward
 
 
 # --------------------------------------------- Type 1, u^T J v < 0 (zero cluster)

@@ -93,6 +93,18 @@ class JointLimitParams:
             acceleration at 0.01). Kept tiny: at 0.1 it biased the steady
             state whenever a bound stayed active (reachable campaign goals
             ended 1-4 mm off instead of < 1 mm).
+        posture_scale_weight: w in ``rho = w p^T M p``, the cost of scaling
+            the posture part ``p`` of the command (the lowest-priority task)
+            by ``alpha`` (``posture_scaled_qp``): dropping the whole posture
+            costs w times what M charges for the posture itself. Small, so
+            that where a bound binds the posture gives way before the task;
+            > 0 keeps the QP strictly convex (its solution continuous).
+            Measured on Panda campaign seed 0 trial 10 (a reachable goal,
+            a joint held at its stop point while the posture pushed it on),
+            final position error: 1.51 mm without the scale, 0.84 mm at
+            w = 1 (inside the 1 mm tolerance by little), 0.26 mm at 0.01,
+            0.26 mm at 0.001: 0.01 gets what a smaller weight gets and
+            keeps the QP's conditioning.
     """
 
     velocity_fraction: float = 0.9
@@ -105,6 +117,7 @@ class JointLimitParams:
     regularization: float = 1e-2
     torque_regularization: float = 1e-4
     rate_fraction: float = 0.9
+    posture_scale_weight: float = 1e-2
 
     def __post_init__(self):
         require_positive_fields(self)
@@ -370,6 +383,9 @@ class ConstraintResult:
         bounds_relaxed: True when the rate rows left no acceleration inside
             the bounds, which were then softened (``_relaxed_bounds_qp``).
         bounds: the ``JointBounds``.
+        posture_scale: alpha in [0, 1], the factor the posture part of the
+            command was scaled by (``posture_scaled_qp``); 1 without a
+            posture part or where no bound binds.
     """
 
     qdd: np.ndarray
@@ -380,6 +396,7 @@ class ConstraintResult:
     bounds: JointBounds
     rate_active: np.ndarray | None = None
     bounds_relaxed: bool = False
+    posture_scale: float = 1.0
 
     def __post_init__(self):
         if self.rate_active is None:
@@ -425,8 +442,19 @@ def constrained_acceleration(
     torque_limit: np.ndarray | None = None,
     torque_previous: np.ndarray | None = None,
     torque_step: np.ndarray | None = None,
+    posture: np.ndarray | None = None,
 ) -> ConstraintResult:
     """The joint-limit constraint tasks applied to the desired ``qdd_0``.
+
+    With ``posture`` ([rad/s^2] (n), the part of ``qdd_0`` that the
+    lowest-priority task, the joint posture in the null space of the
+    operational task, contributes), the hierarchy constraint > task >
+    posture is kept where a bound binds: the posture is scaled by ``alpha``
+    in [0, 1] before the task is disturbed (``posture_scaled_qp``), in each
+    of the QPs below. Without it (or with it 0), ``qdd_0`` is one target,
+    and a correction of a posture pushing into a bound is traded against the
+    task in M (measured: Panda campaign seed 0 trial 10 held 1.5 mm off a
+    reachable goal, joint 2 at its stop point).
 
     With ``bias`` (= b + g) and ``torque_limit``, the torque limits
     ``|A qdd + bias| <= torque_limit`` are constraints of the same QP, so the
@@ -456,6 +484,16 @@ def constrained_acceleration(
             qdd_0.copy(), np.zeros(n, dtype=int), zeros, zeros, True, bounds
         )
     M = task_metric(J, A, params)
+    if posture is not None and not np.any(posture):
+        posture = None
+    alpha = 1.0
+
+    def solve(G, target, C, b_):
+        if posture is None:
+            x, act, ok = dual_qp(G, target, C, b_)
+            return x, act, ok, 1.0
+        return posture_scaled_qp(G, target, C, b_, posture, params.posture_scale_weight)
+
     feasible = not use_torque
     relaxed = False
     torque_active = rate_active = zeros
@@ -463,9 +501,9 @@ def constrained_acceleration(
         eye = np.eye(n)
         C = np.vstack([eye, -eye, -A, A])
         b_ = np.concatenate([lo, -hi, bias - tau_hi, tau_lo - bias])
-        qdd, act, feasible = dual_qp(M, qdd_0, C, b_)
+        qdd, act, feasible, alpha = solve(M, qdd_0, C, b_)
         if not feasible and (rate_lo.any() or rate_hi.any()):
-            qdd, act, feasible = _relaxed_bounds_qp(M, qdd_0, C, b_)
+            qdd, act, feasible, alpha = _relaxed_bounds_qp(M, qdd_0, C, b_, solve)
             relaxed = feasible
         if feasible:
             act = np.array(act, dtype=int)
@@ -481,7 +519,7 @@ def constrained_acceleration(
             rate_active[upper] = rate_hi[upper]
             rate_active[lower] = rate_lo[lower]
     if not use_torque or not feasible:
-        qdd, active = box_qp(M, qdd_0, lo, hi)
+        qdd, active, alpha = _box(M, qdd_0, lo, hi, solve, posture is None)
         torque_active = rate_active = zeros
     position_active = ((active > 0) & bounds.position_binding_hi) | (
         (active < 0) & bounds.position_binding_lo
@@ -495,7 +533,85 @@ def constrained_acceleration(
         bounds,
         rate_active,
         relaxed,
+        alpha,
     )
+
+
+def _box(M, qdd_0, lo, hi, solve, plain: bool):
+    """The bounds alone: ``box_qp`` (as without a posture part), or the
+    same box as rows of ``posture_scaled_qp`` (always feasible: lo <= hi).
+    Returns (qdd, active (n) -1 / 0 / +1, alpha)."""
+    if plain:
+        qdd, active = box_qp(M, qdd_0, lo, hi)
+        return qdd, active, 1.0
+    n = len(qdd_0)
+    eye = np.eye(n)
+    qdd, act, ok, alpha = solve(
+        M, qdd_0, np.vstack([eye, -eye]), np.concatenate([lo, -hi])
+    )
+    if not ok:  # not seen (the box is never empty): the box without the scale
+        qdd, active = box_qp(M, qdd_0, lo, hi)
+        return qdd, active, 1.0
+    act = np.array(act, dtype=int)
+    active = np.zeros(n, dtype=int)
+    active[act[act < n]] = -1
+    active[act[act >= n] - n] = 1
+    return qdd, active, alpha
+
+
+def posture_scaled_qp(
+    G: np.ndarray,
+    target: np.ndarray,
+    C: np.ndarray,
+    b: np.ndarray,
+    posture: np.ndarray,
+    weight: float,
+) -> tuple[np.ndarray, list[int], bool, float]:
+    """``min (z - target)^T G (z - target)`` s.t. ``C z >= b`` with the
+    posture part ``p`` (``posture``, of the first n = len(p) entries of
+    ``target``) scaled by a variable ``alpha`` in [0, 1]:
+
+        min (z - t_task - alpha P)^T G (z - t_task - alpha P)
+            + rho (1 - alpha)^2,   rho = weight P^T G P,
+
+    (``P = (p, 0, ...)``, ``t_task = target - P``: the task and everything
+    above the posture), over the same constraints. Its unconstrained
+    minimiser is ``(target, 1)``: a ``target`` inside the constraints is
+    returned as it is, and the solution is continuous where a constraint
+    starts to bind (``alpha = 1`` there). Strictly convex in (z, alpha)
+    (the Schur complement of alpha is rho > 0), so the minimiser is unique
+    and continuous in the data. With ``J p = 0`` (a null-space posture), P^T
+    G P is what the regularization charges for the posture itself, so a
+    small ``weight`` lets the posture give way before a correction that
+    moves the task.
+
+    Solved by ``dual_qp`` in (z, alpha). Returns (z, the active rows of
+    C, feasible, alpha).
+    """
+    k = len(target)
+    n = len(posture)
+    P = np.zeros(k)
+    P[:n] = posture
+    GP = G @ P
+    pGp = float(P @ GP)
+    # In u = alpha sqrt(pGp) (a posture too small to matter must not make
+    # the QP ill-conditioned): the cost's u entry is 1 + weight, its Schur
+    # complement weight.
+    scale = max(float(np.sqrt(pGp)), _TINY)
+    Gz = np.zeros((k + 1, k + 1))
+    Gz[:k, :k] = G
+    Gz[:k, k] = -GP / scale
+    Gz[k, :k] = -GP / scale
+    Gz[k, k] = (1.0 + weight) * pGp / scale**2
+    m = C.shape[0]
+    Cz = np.zeros((m + 2, k + 1))
+    Cz[:m, :k] = C
+    Cz[m, k] = 1.0  # alpha >= 0
+    Cz[m + 1, k] = -1.0  # alpha <= 1
+    bz = np.concatenate([b, [0.0, -scale]])
+    z, act, feasible = dual_qp(Gz, np.concatenate([target, [scale]]), Cz, bz)
+    alpha = float(np.clip(z[k] / scale, 0.0, 1.0))  # [0, 1] to round-off
+    return z[:k], [a for a in act if a < m], feasible, alpha
 
 
 # The weight of a bound's violation against the task metric when the rate
@@ -503,14 +619,18 @@ def constrained_acceleration(
 _RELAXED_WEIGHT = 1e6
 
 
-def _relaxed_bounds_qp(M, qdd_0, C, b_):
+def _relaxed_bounds_qp(M, qdd_0, C, b_, solve=None):
     """The QP of ``constrained_acceleration`` with the acceleration bounds
     (the first 2n rows of ``C x >= b_``) softened by a slack ``s`` charged
     ``_RELAXED_WEIGHT`` times M's scale, and the torque rows kept hard:
     always feasible while the torque box is not empty. Used where a joint
     must brake faster than its torque rate allows: the velocity and
     position bounds sit inside the limits (``velocity_fraction``,
-    ``position_margin``), the rate has no such margin on the robot."""
+    ``position_margin``), the rate has no such margin on the robot.
+
+    ``solve(G, target, C, b)`` (default ``dual_qp``, alpha 1) solves the
+    QP in (x, s); ``constrained_acceleration``'s adds the posture scale.
+    Returns (x, active rows, feasible, alpha)."""
     n = len(qdd_0)
     rho = _RELAXED_WEIGHT * float(np.trace(M)) / n
     G = np.zeros((2 * n, 2 * n))
@@ -518,7 +638,10 @@ def _relaxed_bounds_qp(M, qdd_0, C, b_):
     G[n:, n:] = rho * np.eye(n)
     eye = np.eye(n)
     slack = np.vstack([eye, eye, np.zeros((2 * n, n))])
-    z, act, feasible = dual_qp(
-        G, np.concatenate([qdd_0, np.zeros(n)]), np.hstack([C, slack]), b_
-    )
-    return z[:n], act, feasible
+    target = np.concatenate([qdd_0, np.zeros(n)])
+    if solve is None:
+        z, act, feasible = dual_qp(G, target, np.hstack([C, slack]), b_)
+        alpha = 1.0
+    else:
+        z, act, feasible, alpha = solve(G, target, np.hstack([C, slack]), b_)
+    return z[:n], act, feasible, alpha

@@ -22,6 +22,7 @@ from singularity_osc.core.constraints import (
     constrained_acceleration,
     dual_qp,
     joint_acceleration_bounds,
+    posture_scaled_qp,
     task_metric,
     torque_rows,
 )
@@ -554,3 +555,218 @@ def test_an_ill_conditioned_active_set_does_not_break_the_rate():
     assert result.feasible
     tau = rq.A @ result.qdd + bias
     assert np.all(np.abs(tau - tau_previous) <= PARAMS.rate_fraction * step + 1e-9)
+
+
+# ------------------------------------------------------------ posture scale
+
+
+def posture_case(c, weight=PARAMS.posture_scale_weight, v=None):
+    """A Panda tick like campaign seed 0 trial 10's: joint 1 (the one the
+    nominal posture's null space moves most) 2 mm before its upper stop
+    point, a small task acceleration ``x_t`` (0.2 m/s^2 along x) and a
+    posture part ``p = c N e_1`` pushing joint 1 into its bound.
+    Returns (rq, info, params, x_t, p, j)."""
+    plant, info, context = robot_plant("panda")
+    params = dataclasses.replace(PARAMS, posture_scale_weight=weight)
+    q = info.nominal_q.copy()
+    q[0] = info.q_upper[0] - params.position_margin - 0.002
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, np.zeros(7) if v is None else v)
+    rq = compute_robot_quantities(plant, context, info.task_frame)
+    Lambda = np.linalg.inv(rq.J @ rq.A_inv @ rq.J.T)
+    Jbar = rq.A_inv @ rq.J.T @ Lambda
+    x_t = Jbar @ np.array([0.2, 0.0, 0.0, 0.0, 0.0, 0.0])
+    N = np.eye(7) - Jbar @ rq.J
+    assert N[0, 0] == max(np.diag(N))
+    return rq, info, params, x_t, c * N[:, 0], 0
+
+
+def posture_run(rq, info, params, qdd_0, posture, **extra):
+    return constrained_acceleration(
+        qdd_0, rq.q, rq.v, rq.J, rq.A, info.q_lower, info.q_upper, info.v_limit,
+        params, bias=rq.b + rq.g, torque_limit=info.torque_limit,
+        posture=posture, **extra,
+    )  # fmt: skip
+
+
+def scaled_reference(M, x_t, p, weight, lo, hi, rows=()):
+    """SLSQP on (x, alpha): ``(x - x_t - alpha p)^T M (...) + rho (1 -
+    alpha)^2``, rho = weight p^T M p, lo <= x <= hi, 0 <= alpha <= 1 and
+    the extra inequality rows (functions of x)."""
+    rho = weight * p @ M @ p
+
+    def cost(z):
+        d = z[:-1] - x_t - z[-1] * p
+        return d @ M @ d + rho * (1 - z[-1]) ** 2
+
+    def grad(z):
+        d = z[:-1] - x_t - z[-1] * p
+        g = 2 * M @ d
+        return np.r_[g, -g @ p - 2 * rho * (1 - z[-1])]
+
+    result = minimize(
+        cost,
+        np.r_[np.clip(x_t, lo, hi), 0.5],
+        jac=grad,
+        bounds=[*zip(lo, hi, strict=True), (0.0, 1.0)],
+        constraints=[{"type": "ineq", "fun": lambda z, f=f: f(z[:-1])} for f in rows],
+        method="SLSQP",
+        options={"ftol": 1e-15, "maxiter": 1000},
+    )
+    assert result.status in (0, 8), result.message
+    return result.x[:-1], result.x[-1]
+
+
+def test_posture_scaled_qp_matches_scipy_with_alpha():
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        n = 5
+        G = random_spd(n, rng)
+        x_t, p = rng.standard_normal(n), 3 * rng.standard_normal(n)
+        lo, hi = -rng.uniform(0.1, 1.0, n), rng.uniform(0.1, 1.0, n)
+        eye = np.eye(n)
+        C, b = np.vstack([eye, -eye]), np.r_[lo, -hi]
+        x, _, ok, alpha = posture_scaled_qp(G, x_t + p, C, b, p, 0.05)
+        assert ok and 0.0 <= alpha <= 1.0
+        expected, alpha_ref = scaled_reference(G, x_t, p, 0.05, lo, hi)
+        np.testing.assert_allclose(x, expected, atol=1e-5)
+        assert alpha == pytest.approx(alpha_ref, abs=1e-5)
+
+
+@pytest.mark.parametrize("c", [1.0, 5.0, 20.0])
+def test_a_clamped_joint_scales_the_posture_and_keeps_the_task(c):
+    rq, info, params, x_t, p, j = posture_case(c)
+    qdd_0 = x_t + p
+    before = posture_run(rq, info, params, qdd_0, None)
+    after = posture_run(rq, info, params, qdd_0, p)
+    assert after.active[j] == 1 and after.position_active[j]
+    assert after.qdd[j] == pytest.approx(after.bounds.hi[j])
+    assert 0.0 < after.posture_scale < 1.0
+    # The task acceleration J qdd: without the posture part, the
+    # correction of the posture's push leaks into it; with it, the
+    # posture gives way instead (the leak shrinks by ~ the weight).
+    leak_before = np.linalg.norm(rq.J @ (before.qdd - x_t))
+    leak_after = np.linalg.norm(rq.J @ (after.qdd - x_t))
+    assert leak_after < 0.02 * leak_before
+    # The optimum of the same QP with alpha (SLSQP, torque rows too).
+    M = metric_here(rq.J, rq.A, params)
+    bias, limit = rq.b + rq.g, info.torque_limit
+    rows = (
+        lambda x: limit - (rq.A @ x + bias),
+        lambda x: limit + (rq.A @ x + bias),
+    )
+    lo, hi = after.bounds.lo, after.bounds.hi
+    expected, alpha = scaled_reference(
+        M, x_t, p, params.posture_scale_weight, lo, hi, rows
+    )
+    np.testing.assert_allclose(after.qdd, expected, atol=1e-5 * (1 + c))
+    assert after.posture_scale == pytest.approx(alpha, abs=1e-5)
+
+
+def test_a_command_inside_every_bound_is_unchanged_with_a_posture_part():
+    rq, info, params, x_t, p, _ = posture_case(0.1)
+    qdd_0 = x_t + p
+    result = posture_run(rq, info, params, qdd_0, p)
+    np.testing.assert_array_equal(result.qdd, qdd_0)
+    assert result.posture_scale == 1.0 and not result.active.any()
+    # A zero posture part is no posture part: bitwise the same as None.
+    rq, info, params, x_t, p, _ = posture_case(5.0)
+    a = posture_run(rq, info, params, x_t + p, np.zeros(7))
+    b = posture_run(rq, info, params, x_t + p, None)
+    np.testing.assert_array_equal(a.qdd, b.qdd)
+    assert a.posture_scale == 1.0
+
+
+def test_the_posture_scale_is_continuous_as_the_bound_engages():
+    rq, info, params, x_t, unit, j = posture_case(1.0)
+    hi = joint_acceleration_bounds(
+        rq.q, rq.v, info.q_lower, info.q_upper, info.v_limit, params
+    ).hi[j]
+    onset = (hi - x_t[j]) / unit[j]  # c at which qdd_0[j] reaches the bound
+    cs = onset * (1.0 + np.linspace(-1e-3, 1e-3, 201))
+    qdd, alpha = [], []
+    for c in cs:
+        r = posture_run(rq, info, params, x_t + c * unit, c * unit)
+        qdd.append(r.qdd)
+        alpha.append(r.posture_scale)
+    qdd, alpha = np.array(qdd), np.array(alpha)
+    assert alpha[0] == 1.0 and alpha[-1] < 1.0
+    # alpha = 1 at the onset, then decreasing, in steps of the grid's order.
+    assert np.all(np.diff(alpha) <= 1e-12)
+    assert np.max(np.abs(np.diff(alpha))) < 1e-4
+    step = np.linalg.norm(np.diff(cs)[0] * unit)
+    assert np.max(np.linalg.norm(np.diff(qdd, axis=0), axis=1)) < 2 * step
+
+
+def test_the_posture_scale_holds_with_the_rate_rows(panda_ready):
+    # The dual_qp path with the rate rows: the torque may move one step.
+    rq, info, params, x_t, p, _ = posture_case(5.0)
+    bias = rq.b + rq.g
+    tau_previous = rq.A @ x_t + bias  # the last tick followed the task
+    step = info.torque_rate_limit * 1e-3
+    result = posture_run(
+        rq, info, params, x_t + p, p, torque_previous=tau_previous, torque_step=step
+    )
+    assert result.feasible and not result.bounds_relaxed
+    tau = rq.A @ result.qdd + bias
+    allowed = params.rate_fraction * step
+    assert np.all(np.abs(tau - tau_previous) <= allowed * (1 + 1e-9))
+    assert 0.0 < result.posture_scale < 1.0
+    M = metric_here(rq.J, rq.A, params)
+    rows = (
+        lambda x: tau_previous + allowed - (rq.A @ x + bias),
+        lambda x: (rq.A @ x + bias) - (tau_previous - allowed),
+    )
+    expected, alpha = scaled_reference(
+        M, x_t, p, params.posture_scale_weight, result.bounds.lo, result.bounds.hi,
+        rows,
+    )  # fmt: skip
+    np.testing.assert_allclose(result.qdd, expected, atol=1e-5)
+    assert result.posture_scale == pytest.approx(alpha, abs=1e-5)
+
+
+# 0.01: a posture part too small to matter, which made the QP in alpha
+# ill-conditioned (the relaxed QP failed, the torque rows were dropped)
+# before alpha was scaled by sqrt(p^T G p).
+@pytest.mark.parametrize("c", [0.01, 1.0, 5.0])
+def test_the_relaxed_bounds_path_takes_a_posture_part(panda_ready, c):
+    # test_the_rate_holds_and_the_bounds_give_when_they_conflict's tick,
+    # with a posture part: the rate still holds and the bounds give.
+    rq, info = panda_ready, panda()
+    bias = rq.b + rq.g
+    v_safe = PARAMS.velocity_fraction * info.v_limit
+    rq_fast = dataclasses.replace(rq, v=np.r_[3.0 * v_safe[0], np.zeros(6)])
+    rq_fast.b = rq.b
+    Lambda = np.linalg.inv(rq.J @ rq.A_inv @ rq.J.T)
+    N = np.eye(7) - rq.A_inv @ rq.J.T @ Lambda @ rq.J
+    p = N @ np.r_[c, np.zeros(6)]  # pushes joint 1 on, the way it runs
+    step = info.torque_rate_limit * 1e-3
+    result = constrained_acceleration(
+        p, rq_fast.q, rq_fast.v, rq.J, rq.A, info.q_lower, info.q_upper,
+        info.v_limit, PARAMS, bias=bias, torque_limit=info.torque_limit,
+        torque_previous=bias.copy(), torque_step=step, posture=p,
+    )  # fmt: skip
+    assert result.feasible and result.bounds_relaxed
+    tau = rq.A @ result.qdd + bias
+    # To dual_qp's own feasibility tolerance (1e-6 of the largest |b|, the
+    # torque limits here): measured 4e-5 of the row (5e-7 without the
+    # posture part), inside the full rate the limiter after it allows.
+    assert np.all(np.abs(tau - bias) <= PARAMS.rate_fraction * step * (1 + 1e-4))
+    assert result.qdd[0] < 0 and result.rate_active.any()
+    assert result.posture_scale < 1e-3  # the posture gives all it has
+
+
+def test_the_box_path_takes_a_posture_part():
+    # No torque rows (bias and torque_limit not given): the bounds alone.
+    rq, info, params, x_t, p, j = posture_case(5.0)
+    result = constrained_acceleration(
+        x_t + p, rq.q, rq.v, rq.J, rq.A, info.q_lower, info.q_upper,
+        info.v_limit, params, posture=p,
+    )  # fmt: skip
+    assert result.active[j] == 1 and 0.0 < result.posture_scale < 1.0
+    M = metric_here(rq.J, rq.A, params)
+    expected, alpha = scaled_reference(
+        M, x_t, p, params.posture_scale_weight, result.bounds.lo, result.bounds.hi
+    )
+    np.testing.assert_allclose(result.qdd, expected, atol=1e-5)
+    assert result.posture_scale == pytest.approx(alpha, abs=1e-5)

@@ -49,6 +49,7 @@ class JointLimits(LeafSystem):
         - robot_quantities
         - torque_command
         - applied_actuation (optional)
+        - posture_torque (optional)
         output_ports:
         - torque_command
         - torque_saturated
@@ -73,6 +74,14 @@ class JointLimits(LeafSystem):
             own output of the last tick. Read only with ``torque_rate``.
         rate_limit_active: (n) 1.0 for each joint whose torque the rate row
             holds at this tick (always 0 without ``torque_rate``).
+        posture_torque: (n) [N m] the part of ``torque_command`` that is the
+            lowest-priority task, the joint posture (``OscTorque``'s
+            ``posture_torque``). Where a bound binds, that part is scaled
+            down (by alpha in [0, 1], ``JointLimitParams.
+            posture_scale_weight``) before the task acceleration is changed
+            (``core.constraints.posture_scaled_qp``). Unconnected (or 0),
+            the layer behaves as without it: the whole command is one target.
+            A command inside every bound passes unchanged either way.
 
     Every output has direct feedthrough from the inputs. Without
     ``torque_rate`` the system is stateless; with it, its state is whether
@@ -135,7 +144,12 @@ class JointLimits(LeafSystem):
         )
         self._command = self.DeclareVectorInputPort("torque_command", n)
         self._applied = self.DeclareVectorInputPort("applied_actuation", n)
-        prerequisites = {self._robot_quantities.ticket(), self._command.ticket()}
+        self._posture = self.DeclareVectorInputPort("posture_torque", n)
+        prerequisites = {
+            self._robot_quantities.ticket(),
+            self._command.ticket(),
+            self._posture.ticket(),
+        }
         if self._step is not None:
             # [started, last output (n)]
             self._last = self.DeclareDiscreteState(1 + n)
@@ -199,6 +213,9 @@ class JointLimits(LeafSystem):
     def get_input_port_applied_actuation(self):
         return self._applied
 
+    def get_input_port_posture_torque(self):
+        return self._posture
+
     def _last_torque(self, context: Context):
         """The torque applied at the last tick, or None (no rate rows)."""
         if self._step is None:
@@ -210,6 +227,9 @@ class JointLimits(LeafSystem):
         rq = eval_robot_quantities(self._robot_quantities, context, self._n)
         tau_0 = eval_finite(self._command, context)
         bias = rq.b + rq.g
+        posture = None
+        if self._posture.HasValue(context):
+            posture = rq.A_inv @ eval_finite(self._posture, context)
         result = constrained_acceleration(
             rq.A_inv @ (tau_0 - bias),
             rq.q,
@@ -224,6 +244,7 @@ class JointLimits(LeafSystem):
             torque_limit=self._torque_limit,
             torque_previous=self._last_torque(context),
             torque_step=self._step,
+            posture=posture,
         )
         if result.feasible and not np.any(result.active | result.torque_active):
             tau = tau_0  # inside every bound: unchanged

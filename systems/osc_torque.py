@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, LeafSystem, State
+from pydrake.systems.framework import Context, LeafSystem, State, ValueProducer
 
 from singularity_osc.core import osc
 from singularity_osc.core.classification_blend import TickClassification
@@ -60,6 +60,7 @@ class OscTorque(LeafSystem):
         - type2_tasks
         output_ports:
         - torque_command
+        - posture_torque
 
     Ports:
         robot_quantities: abstract ``RobotQuantities``.
@@ -70,8 +71,14 @@ class OscTorque(LeafSystem):
             baselines leave it, and the two below, unconnected).
         type1_tasks, type2_tasks: the strategies' tasks (paper only).
         torque_command: (n) [N m] the task law's torque.
+        posture_torque: (n) [N m] the part of ``torque_command`` that is the
+            posture task, ``A N qdd_posture`` (summed over the blended laws
+            with their shares, as in the torque); 0 for n <= 6. Connected
+            to ``JointLimits``' ``posture_torque`` input, it lets the
+            constraint layer scale the posture, the lowest priority, before
+            the task where a bound binds.
 
-    ``torque_command`` has direct feedthrough from every input. State: the
+    Both outputs have direct feedthrough from every input. State: the
     posture task's speed limit, ramped from 0 to ``posture_v_max`` at
     ``posture_ramp`` by a periodic unrestricted update at ``control_period``
     (a start far from the nominal posture does not step the torque).
@@ -132,8 +139,26 @@ class OscTorque(LeafSystem):
             inputs += [self._classification, self._type1, self._type2]
         tickets = {p.ticket() for p in inputs}
         tickets.add(self.discrete_state_ticket(self._posture_speed))
+        # (torque, posture torque), computed together.
+        self._law = self.DeclareCacheEntry(
+            "law",
+            ValueProducer(
+                allocate=AbstractValue.Make(object()).Clone, calc=self._calc_law
+            ),
+            prerequisites_of_calc=tickets,
+        )
+        from_law = {self._law.ticket()}
         self._torque = self.DeclareVectorOutputPort(
-            "torque_command", n, self._calc_torque, prerequisites_of_calc=tickets
+            "torque_command",
+            n,
+            lambda c, o: o.SetFromVector(self._law.Eval(c)[0]),
+            prerequisites_of_calc=from_law,
+        )
+        self._posture_torque = self.DeclareVectorOutputPort(
+            "posture_torque",
+            n,
+            lambda c, o: o.SetFromVector(self._law.Eval(c)[1]),
+            prerequisites_of_calc=from_law,
         )
 
     @property
@@ -158,13 +183,18 @@ class OscTorque(LeafSystem):
     def get_output_port_torque_command(self):
         return self._torque
 
-    def _with_posture(self, rq, qdd, N, v_max: float) -> np.ndarray:
+    def get_output_port_posture_torque(self):
+        return self._posture_torque
+
+    def _with_posture(self, rq, qdd, N, v_max: float):
+        """(qdd with the posture task added, the posture's part (n))."""
         if self._n <= 6:
-            return qdd
+            return qdd, np.zeros(self._n)
         p = self._params
-        return qdd + N @ osc.posture_acceleration(
+        posture = N @ osc.posture_acceleration(
             rq.q, rq.v, self._q_nominal, p.posture_kp, p.posture_kv, v_max
         )
+        return qdd + posture, posture
 
     def _tasks(self, context: Context, port, tick: TickClassification):
         tasks = eval_typed(port, context, tuple, "a tuple of SjsTask tuples")
@@ -176,7 +206,7 @@ class OscTorque(LeafSystem):
             )
         return tasks
 
-    def _paper(self, context, rq, a, v_max) -> np.ndarray:
+    def _paper(self, context, rq, a, v_max):
         tick = eval_typed(
             self._classification, context, TickClassification, "a TickClassification"
         )
@@ -186,6 +216,7 @@ class OscTorque(LeafSystem):
         type1 = self._tasks(context, self._type1, tick)
         type2 = self._tasks(context, self._type2, tick)
         qdd = np.zeros(self._n)
+        posture = np.zeros(self._n)
         for k, corner in enumerate(tick.corners):
             if corner.share <= 0.0:
                 continue
@@ -203,26 +234,28 @@ class OscTorque(LeafSystem):
                 qdd_c, N, _ = osc.blended_paper_acceleration(
                     rq, corner.split, a, gamma, corner.weights, corner.order
                 )
-            qdd = qdd + corner.share * self._with_posture(rq, qdd_c, N, v_max)
-        return qdd
+            qdd_k, posture_k = self._with_posture(rq, qdd_c, N, v_max)
+            qdd = qdd + corner.share * qdd_k
+            posture = posture + corner.share * posture_k
+        return qdd, posture
 
-    def _calc_torque(self, context: Context, output) -> None:
+    def _calc_law(self, context: Context, value: AbstractValue) -> None:
         rq = eval_robot_quantities(self._robot_quantities, context, self._n)
         a = eval_finite(self._task_command, context) - rq.Jdot_v
         v_max = float(context.get_discrete_state(self._posture_speed).value()[0])
         if self._variant == "paper":
-            qdd = self._paper(context, rq, a, v_max)
+            qdd, posture = self._paper(context, rq, a, v_max)
         elif self._variant == "jparse":
             qdd, N = jparse_acceleration(rq.J, a, self._jparse)
-            qdd = self._with_posture(rq, qdd, N, v_max)
+            qdd, posture = self._with_posture(rq, qdd, N, v_max)
         else:
             if self._variant == "damped":
                 Lambda = osc.damped_inertia(rq, self._params.damped_lambda_min)
             else:
                 Lambda = osc.plain_inertia(rq)
             qdd, N = osc.baseline_acceleration(rq, a, Lambda)
-            qdd = self._with_posture(rq, qdd, N, v_max)
-        output.SetFromVector(rq.A @ qdd + rq.b + rq.g)
+            qdd, posture = self._with_posture(rq, qdd, N, v_max)
+        value.set_value((rq.A @ qdd + rq.b + rq.g, rq.A @ posture))
 
     def _update(self, context: Context, state: State) -> None:
         p = self._params

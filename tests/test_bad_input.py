@@ -169,7 +169,12 @@ def joint_limits():
     context = s.CreateDefaultContext()
     context.SetDiscreteState(0, np.r_[1.0, rq.g])  # a tick has passed
     return fix(
-        s, context, robot_quantities=rq, torque_command=rq.g, applied_actuation=rq.g
+        s,
+        context,
+        robot_quantities=rq,
+        torque_command=rq.g,
+        applied_actuation=rq.g,
+        posture_torque=0.1 * rq.g,
     )
 
 
@@ -204,7 +209,10 @@ CASES = {
         )
         for pose in ("qn", "elbow_lock")
     },
-    "JointLimits": (joint_limits, ("torque_command", "applied_actuation")),
+    "JointLimits": (
+        joint_limits,
+        ("torque_command", "applied_actuation", "posture_torque"),
+    ),
     "TorqueRateLimiter": (rate_limiter, ("torque_command", "applied_actuation")),
     "Type1Strategy[elbow_lock]": (
         functools.partial(strategy, Type1Strategy, "elbow_lock"),

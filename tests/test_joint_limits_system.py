@@ -83,10 +83,11 @@ def oracle(rq, info, tau):
 def test_ports_and_feedthrough():
     _, info = quantities(np.array(Q_READY), np.zeros(7))
     dut = system(info)
-    assert [dut.get_input_port(i).get_name() for i in range(3)] == [
+    assert [dut.get_input_port(i).get_name() for i in range(4)] == [
         "robot_quantities",
         "torque_command",
         "applied_actuation",
+        "posture_torque",
     ]
     names = [dut.get_output_port(i).get_name() for i in range(5)]
     assert names == [
@@ -97,7 +98,7 @@ def test_ports_and_feedthrough():
         "rate_limit_active",
     ]
     assert [dut.get_output_port(i).size() for i in range(5)] == [7, 1, 7, 7, 7]
-    for i in range(2):
+    for i in (0, 1, 3):
         for o in range(5):
             assert dut.HasDirectFeedthrough(i, o)
     # Without a torque rate the system is stateless.
@@ -269,3 +270,79 @@ def test_a_bad_torque_rate_is_refused_naming_it(bad):
             info.q_lower, info.q_upper, info.v_limit, info.torque_limit,
             PARAMS, torque_rate=info.torque_rate_limit[:3],
         )  # fmt: skip
+
+
+# ------------------------------------------------------------ posture part
+
+
+def posture_tick():
+    """Joint 1 2 mm before its upper stop point, the command a small task
+    acceleration plus a null-space posture part pushing joint 1 on (the
+    shape of Panda campaign seed 0 trial 10's miss). Returns (rq, info,
+    command torque, posture torque)."""
+    q = np.array(Q_READY)
+    _, info = quantities(q, np.zeros(7))
+    q[0] = info.q_upper[0] - PARAMS.position_margin - 0.002
+    rq, info = quantities(q, np.zeros(7))
+    Lambda = np.linalg.inv(rq.J @ rq.A_inv @ rq.J.T)
+    Jbar = rq.A_inv @ rq.J.T @ Lambda
+    N = np.eye(7) - Jbar @ rq.J
+    x_t = Jbar @ np.array([0.2, 0.0, 0.0, 0.0, 0.0, 0.0])
+    p = N @ np.r_[5.0 / N[0, 0], np.zeros(6)]
+    return rq, info, rq.A @ (x_t + p) + rq.b + rq.g, rq.A @ p
+
+
+def evaluate_with_posture(rq, info, tau, posture):
+    dut = system(info)
+    context = dut.CreateDefaultContext()
+    dut.get_input_port_robot_quantities().FixValue(context, rq)
+    dut.get_input_port_torque_command().FixValue(context, tau)
+    if posture is not None:
+        dut.get_input_port_posture_torque().FixValue(context, posture)
+    return dut.get_output_port_torque_command().Eval(context).copy()
+
+
+def test_a_connected_posture_part_is_scaled_before_the_task():
+    rq, info, tau, posture = posture_tick()
+    bias = rq.b + rq.g
+    out = evaluate_with_posture(rq, info, tau, posture)
+    r = constrained_acceleration(
+        np.linalg.solve(rq.A, tau - bias), rq.q, rq.v, rq.J, rq.A,
+        info.q_lower, info.q_upper, info.v_limit, PARAMS, bias=bias,
+        torque_limit=info.torque_limit, posture=np.linalg.solve(rq.A, posture),
+    )  # fmt: skip
+    np.testing.assert_allclose(out, rq.A @ r.qdd + bias, atol=1e-9)
+    assert r.active[0] == 1 and 0.0 < r.posture_scale < 1.0
+    # The task acceleration: kept with the posture part, not without it.
+    x_t = np.linalg.solve(rq.A, tau - posture - bias)
+    without = evaluate_with_posture(rq, info, tau, None)
+    leak = [
+        np.linalg.norm(rq.J @ (np.linalg.solve(rq.A, t - bias) - x_t))
+        for t in (out, without)
+    ]
+    assert leak[0] < 0.02 * leak[1]
+
+
+def test_without_the_posture_input_the_layer_is_as_before():
+    rq, info, tau, _ = posture_tick()
+    unconnected = evaluate_with_posture(rq, info, tau, None)
+    expected, r = oracle(rq, info, tau)  # the core without a posture part
+    assert r.active[0] == 1  # a bound binds: the QP ran
+    np.testing.assert_allclose(unconnected, expected, atol=1e-9)
+    # A zero posture part is the same, bit for bit.
+    zero = evaluate_with_posture(rq, info, tau, np.zeros(7))
+    np.testing.assert_array_equal(zero, unconnected)
+
+
+def test_a_command_inside_every_bound_passes_unchanged_with_a_posture_part():
+    rq, info = quantities(np.array(Q_READY), np.full(7, 0.1))
+    tau = rq.g + rq.b + rq.A @ np.full(7, 0.5)
+    out = evaluate_with_posture(rq, info, tau, rq.A @ np.full(7, 0.2))
+    np.testing.assert_array_equal(out, tau)  # bit-equal
+
+
+def test_a_bad_posture_torque_is_refused_naming_the_port():
+    rq, info, tau, posture = posture_tick()
+    posture[4] = np.inf
+    with pytest.raises(ValueError, match=r"input port 'posture_torque'.*\[4\]"):
+        evaluate_with_posture(rq, info, tau, posture)

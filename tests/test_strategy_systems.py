@@ -442,17 +442,28 @@ def osc_fixed(dut, x: Inputs, F=F_STAR):
     return simulator, context
 
 
-def with_posture(x: Inputs, qdd, N, v_max):
+def posture_part(x: Inputs, N, v_max):
     if x.info.num_joints <= 6:
-        return qdd
+        return np.zeros(x.info.num_joints)
     p = params(x.name).osc
-    return qdd + N @ osc.posture_acceleration(
+    return N @ osc.posture_acceleration(
         x.rq.q, x.rq.v, x.info.nominal_q, p.posture_kp, p.posture_kv, v_max
     )
 
 
+def with_posture(x: Inputs, qdd, N, v_max):
+    return qdd + posture_part(x, N, v_max)
+
+
 def expected_torque(x: Inputs, variant, F, v_max=0.0):
+    return expected_law(x, variant, F, v_max)[0]
+
+
+def expected_law(x: Inputs, variant, F, v_max=0.0):
+    """(torque_command, posture_torque): the posture part is ``A N
+    qdd_posture``, summed over the corners with their shares."""
     rq = x.rq
+    posture = np.zeros(x.info.num_joints)
     a = F - rq.Jdot_v
     if variant == "paper" and x.tick.classification.directions:
         type1_tasks, type2_tasks = expected_type1(x, F), expected_type2(x, F)
@@ -470,8 +481,10 @@ def expected_torque(x: Inputs, variant, F, v_max=0.0):
                 rq, corner.split, a, gamma, corner.weights, corner.order
             )
             qdd = qdd + corner.share * with_posture(x, qdd_c, N, v_max)
+            posture = posture + corner.share * posture_part(x, N, v_max)
     elif variant == "jparse":
         qdd, N = jparse_acceleration(rq.J, a, params(x.name).jparse)
+        posture = posture_part(x, N, v_max)
         qdd = with_posture(x, qdd, N, v_max)
     else:
         if variant == "damped":
@@ -479,8 +492,9 @@ def expected_torque(x: Inputs, variant, F, v_max=0.0):
         else:
             Lambda = osc.plain_inertia(rq)
         qdd, N = osc.baseline_acceleration(rq, a, Lambda)
+        posture = posture_part(x, N, v_max)
         qdd = with_posture(x, qdd, N, v_max)
-    return rq.A @ qdd + rq.b + rq.g
+    return rq.A @ qdd + rq.b + rq.g, rq.A @ posture
 
 
 @pytest.mark.parametrize("key", ["puma_double", "panda_axes137"])
@@ -488,11 +502,13 @@ def expected_torque(x: Inputs, variant, F, v_max=0.0):
 def test_osc_torque_ports_and_feedthrough(key, variant):
     x = inputs(key)
     dut = osc_torque(x, variant)
-    assert port_names(dut) == (OSC_INPUTS, ["torque_command"])
+    assert port_names(dut) == (OSC_INPUTS, ["torque_command", "posture_torque"])
     assert dut.get_output_port_torque_command().size() == x.info.num_joints
+    assert dut.get_output_port_posture_torque().size() == x.info.num_joints
     read = OSC_INPUTS if variant == "paper" else OSC_INPUTS[:2]
     for i, name in enumerate(OSC_INPUTS):
-        assert dut.HasDirectFeedthrough(i, 0) == (name in read)
+        for o in range(2):
+            assert dut.HasDirectFeedthrough(i, o) == (name in read)
 
 
 @pytest.mark.parametrize("variant", osc.VARIANTS)
@@ -511,12 +527,23 @@ def test_osc_torque_outputs_match_the_laws(key, variant):
     for _ in range(3):
         advance(simulator)
     v_max = 3 * DT * params(x.name).osc.posture_ramp
+    torque, posture = expected_law(x, variant, F_STAR, v_max)
     np.testing.assert_allclose(
         dut.get_output_port_torque_command().Eval(context),
-        expected_torque(x, variant, F_STAR, v_max),
+        torque,
         rtol=1e-12,
         atol=1e-9,
     )
+    np.testing.assert_allclose(
+        dut.get_output_port_posture_torque().Eval(context),
+        posture,
+        rtol=1e-12,
+        atol=1e-9,
+    )
+    if x.info.num_joints > 6:  # the posture task is on: a part of its own
+        assert np.linalg.norm(posture) > 1e-6
+    else:
+        np.testing.assert_array_equal(posture, 0.0)
 
 
 def test_osc_torque_paper_variant_uses_the_strategies_values():

@@ -282,6 +282,11 @@ def _build(plant, info: RobotInfo, variant, params: ControllerParams, q_nominal)
     b.Connect(
         torque.get_output_port_torque_command(), limits.get_input_port_torque_command()
     )
+    # Every variant: the constraint layer scales the posture (the lowest
+    # priority) before the task where a bound binds.
+    b.Connect(
+        torque.get_output_port_posture_torque(), limits.get_input_port_posture_torque()
+    )
     b.Connect(
         limits.get_output_port_torque_command(),
         limiter.get_input_port_torque_command(),

@@ -9,6 +9,7 @@ torque-rate limit and the position limits at every tick)."""
 import numpy as np
 import pytest
 
+from singularity_osc.analysis.campaign.trial import run_trial
 from singularity_osc.analysis.metrics import JOINT_LIMIT_BAND
 from singularity_osc.analysis.run import simulate
 from singularity_osc.core.osc import VARIANTS
@@ -178,3 +179,18 @@ def test_untuned_tasks_stay_within_the_robots_limits(name):
     assert not log["rate_limited"].any()
     margin = np.minimum(log["q"] - robot.q_lower, robot.q_upper - log["q"])
     assert margin.min() > JOINT_LIMIT_BAND
+
+
+def test_a_joint_at_its_stop_point_does_not_hold_a_reachable_goal_off():
+    # Panda campaign seed 0 trial 10: a reachable goal, a joint held at its
+    # stop point while the posture task's null-space push went on. With the
+    # whole command one target of the constraint layer's QP, the correction
+    # of that push leaked into the task: 1.51 mm off at the end (the 1 mm
+    # tolerance missed). With the posture part scaled first
+    # (JointLimitParams.posture_scale_weight): 0.26 mm.
+    result = run_trial("panda", 0, 10, variant="paper")
+    assert result["goal_reachable"] and result["error"] is None
+    assert result["goal_reached"], result["final_position_error"]
+    assert result["command_over_limit_ticks"] == 0
+    assert result["law_over_limit_ticks"] == 0
+    assert result["max_velocity_ratio"] <= 1.0

@@ -507,9 +507,7 @@ def constrained_acceleration(
             relaxed = feasible
         if feasible:
             act = np.array(act, dtype=int)
-            active = np.zeros(n, dtype=int)
-            active[act[act < n]] = -1
-            active[act[(act >= n) & (act < 2 * n)] - n] = 1
+            active = _bound_activity(act, n)
             upper = act[(act >= 2 * n) & (act < 3 * n)] - 2 * n
             lower = act[act >= 3 * n] - 3 * n
             torque_active = np.zeros(n, dtype=bool)
@@ -552,11 +550,17 @@ def _box(M, qdd_0, lo, hi, solve, plain: bool):
     if not ok:  # not seen (the box is never empty): the box without the scale
         qdd, active = box_qp(M, qdd_0, lo, hi)
         return qdd, active, 1.0
-    act = np.array(act, dtype=int)
+    return qdd, _bound_activity(np.array(act, dtype=int), n), alpha
+
+
+def _bound_activity(act: np.ndarray, n: int) -> np.ndarray:
+    """-1 / 0 / +1 per joint from the active rows of a QP whose first 2n
+    rows are the bounds ``qdd >= lo`` (rows 0..n-1) and ``-qdd >= -hi``
+    (rows n..2n-1); later rows (torque, rate) are ignored."""
     active = np.zeros(n, dtype=int)
     active[act[act < n]] = -1
-    active[act[act >= n] - n] = 1
-    return qdd, active, alpha
+    active[act[(act >= n) & (act < 2 * n)] - n] = 1
+    return active
 
 
 def posture_scaled_qp(

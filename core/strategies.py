@@ -36,7 +36,11 @@ campaign (``analysis.campaign``, seed 0, 4 s, paper controller):
 - Type 2 (eq. 19) keeps its remembered side only where the induced direction
   is undefined (sigma -> 0); above ``Type2Params.side_band`` the side is
   sign(F*_s) as eq. (19) says (``type2_side``; trial 11 otherwise settled
-  9.6 mm from a reachable goal).
+  9.6 mm from a reachable goal), and inside that band the memory is
+  released to sign(F*_s) where F*_s itself crosses 0 once the blend is
+  mostly the induced side (``side_release``;
+  UR5 campaign seed 9, trial 1 otherwise stayed 5.4 mm from a reachable
+  goal with sigma below side_band the whole run).
 """
 
 # No ``from __future__ import annotations``: the parameter dataclasses are
@@ -162,6 +166,26 @@ class Type2Params:
             F* = 0 while F*_s < 0 from t = 0.05 s on; with side_band = 0.01
             it reached it).
         side_beta: blend coefficient of that band (eq. 17's w_beta).
+        side_release: [-] inside the band, where the applied side is
+            mostly the induced one (b = w(sigma / side_band) >= 1/2), the
+            memory takes sign(F*_s) where the remembered side disagrees
+            with it while the alignment ``|c| = |u_s^T F*| / max(|F*|,
+            alignment_floor)`` is at most this: that is where F*_s crosses 0
+            (a sign change of the pairing at sigma = 0 flips c at full size
+            instead), and eq. (19)'s speed ``v_max w_beta4(|c|)`` is near 0
+            there, so the desired velocity stays continuous to within ``2
+            (1 - b) v_max w_beta4(side_release)`` (0.05 rad/s with the
+            defaults, and about 5 |c| v_max at an actual crossing). Without
+            it a memory taken before F*_s changed sign is kept as long as
+            sigma stays inside the band (measured: UR5 campaign seed 9,
+            trial 1: sigma 4e-4 .. 4e-3 for 4 s, the rotation along +v_s
+            while F*_s < 0 pushed the task away and lowered sigma, 5.4 mm
+            from a reachable goal at the end; released at sigma = 0.0039, b
+            = 0.69, it ends 1.3 mm off and closing). Below b = 1/2 the
+            induced side is too weak a guide to replace the memory
+            (measured: Panda campaign seed 0, trial 75, which starts at
+            sigma = 0 with F* = 0: released on its second tick it ended 1.37
+            mm off, kept it reaches its goal).
     """
 
     v_max: float = 0.5
@@ -170,9 +194,10 @@ class Type2Params:
     alignment_floor: float = 1.0
     side_band: float = 0.01
     side_beta: float = 1.0
+    side_release: float = 0.01
 
     def __post_init__(self):
-        for name in ("v_max", "beta", "kv", "side_band", "side_beta"):
+        for name in ("v_max", "beta", "kv", "side_band", "side_beta", "side_release"):
             require_positive("Type2Params", name, getattr(self, name))
         if not (math.isfinite(self.alignment_floor) and self.alignment_floor >= 0):
             raise ValueError("Type2Params.alignment_floor must be finite and >= 0")
@@ -521,7 +546,10 @@ def type2_side(
     while b < 1 and the induced one once b = 1 (then it is the applied side
     too). Storing the applied side instead would make the memory follow
     sign(F*_s) inside the band by steps (measured: a one-tick command step
-    of 3.17 times the torque rate limit). Without memory (None), both are
+    of 3.17 times the torque rate limit). Where b >= 1/2 the memory is
+    released to the induced side where the two disagree while ``|c|`` (eq.
+    19's alignment) is at most ``Type2Params.side_release``: F*_s crossing
+    0, where eq. (19)'s speed is near 0 too. Without memory (None), both are
     the induced side.
     """
     induced = initial_type2_side(direction, F_star)
@@ -529,6 +557,12 @@ def type2_side(
     b = float(blend(direction.sigma / params.side_band, params.side_beta))
     if remembered is None or b >= 1.0:
         return Type2Side(induced, induced)
+    if remembered != induced and b >= 0.5:
+        F_norm = math.sqrt(F_star @ F_star)
+        scale = max(F_norm, params.alignment_floor)
+        c = abs(float(direction.u @ F_star)) / scale if scale > _TINY else 0.0
+        if c <= params.side_release:
+            remembered = induced
     return Type2Side(b * induced + (1.0 - b) * remembered, remembered)
 
 

@@ -218,6 +218,34 @@ def test_panda_trial_0_of_seed_0_reaches_its_goal():
     assert trial["max_velocity_ratio"] < 1.0
 
 
+def test_ur5_trial_1_of_seed_9_releases_the_type2_memory_and_closes_in():
+    """A reachable goal with the Type 2 singular value inside
+    ``Type2Params.side_band`` (4e-4 .. 6e-3) the whole run: the side taken
+    while F*_s > 0 was kept after F*_s changed sign, and the rotation pushed
+    the task away from the goal and lowered sigma (measured: 5.43 mm off at
+    the end). With the memory released where F*_s crosses 0
+    (``Type2Params.side_release``) the error shrinks through the hold (1.30
+    mm at 4 s; sigma 4e-3 times 0.4 rad/s closes it at about 1.5 mm/s, so
+    the goal is not yet within 1 mm: the README's UR5 campaign says so)."""
+    trial = dut.run_trial("ur5", 9, 1)
+    assert trial["goal_reachable"] and trial["crossed_neighbourhood"]
+    assert trial["final_position_error"] < 2e-3
+    assert trial["command_over_limit_ticks"] == trial["law_over_limit_ticks"] == 0
+    assert trial["max_velocity_ratio"] < 1.0
+
+
+def test_panda_trial_75_of_seed_0_keeps_the_type2_memory_near_sigma_zero():
+    """Starts exactly singular with F* = 0: the Type 2 side is remembered
+    from the first tick and F*_s changes sign on the second, at sigma ~ 0,
+    where the induced side is a weak guide (b = w(sigma / side_band) < 1/2)
+    and the memory is not released (measured: released there too, the trial
+    ended 1.37 mm off; kept, it reaches its goal)."""
+    trial = dut.run_trial("panda", 0, 75)
+    assert trial["goal_reachable"] and trial["start_singular"]
+    assert trial["goal_reached"], trial["final_position_error"]
+    assert trial["command_over_limit_ticks"] == trial["law_over_limit_ticks"] == 0
+
+
 TASK_KEYS = (
     "robot",
     "seed",

@@ -1047,34 +1047,108 @@ def test_type2_side_and_value_are_continuous_across_the_side_band(key):
     )
 
 
+def sweep_F_s_through_zero(case, d, F_perp, start_side, h, x=0.5):
+    """Ticks of F* = F_perp + t u_s, t from -0.2 to 0.2 by h, at sigma = x
+    side_band, with the memory fed back as the strategy system does
+    (previous = committed side x rotation). Returns the sides and the
+    tasks."""
+    rotation = rotation_of(case, d)
+    inside = d_at(d, x * T2.side_band)
+    previous = start_side * rotation
+    sides_, tasks = [], []
+    for t in np.arange(-0.2, 0.2 + h / 2, h):
+        F = F_perp + t * d.u
+        s = type2_side(inside, F, rotation, previous, T2)
+        previous = s.committed * rotation
+        sides_.append(s)
+        tasks.append(run_type2(case, inside, F, s.applied))
+    return sides_, tasks
+
+
 @pytest.mark.parametrize("key", TYPE2_CASES)
-def test_type2_value_is_continuous_when_F_s_crosses_zero_inside_the_band(key):
-    """Inside the band with memory, sign(F*_s) steps the applied side by 2b
-    where F*_s crosses 0, but eq. (19)'s speed w(|c|) is 0 there: qd_d
-    changes by at most 2 v_max w'(0) h / max(|F*|, floor) per step h of
-    F*_s."""
+def test_type2_memory_follows_F_s_through_zero_inside_the_band(key):
+    """Inside the band, where F*_s crosses 0 the memory takes sign(F*_s)
+    (``Type2Params.side_release``): the side steps by 2, but eq. (19)'s
+    speed w(|c|) is near 0 there, so qd_d changes by at most 2 v_max w'(0) h
+    / max(|F*|, floor) per step h of F*_s. Before, a side remembered from
+    before the crossing was kept for as long as sigma stayed in the band
+    (UR5 campaign seed 9, trial 1)."""
     case = type2_case(key)
     d = only(case, TYPE2)
-    rotation = rotation_of(case, d)
     rng = np.random.default_rng(13)
     F_perp = rng.standard_normal(6)
     F_perp -= (d.u @ F_perp) * d.u
     h = 1e-3
-    slope = blend_slope(T2.beta)
-    for remembered in (1.0, -1.0):
-        previous = remembered * rotation
-        inside = d_at(d, 0.5 * T2.side_band)
-        qd, side = [], []
-        for t in np.arange(-0.2, 0.2 + h / 2, h):
-            F = F_perp + t * d.u
-            s = type2_side(inside, F, rotation, previous, T2)
-            assert s.committed == remembered
-            side.append(s.applied)
-            qd.append(run_type2(case, inside, F, s.applied).qd_desired)
-        assert max(side) - min(side) > 1.0  # the side does step
-        bound = 2 * T2.v_max * slope * h / max(np.linalg.norm(F_perp), 1.0)
-        steps = np.linalg.norm(np.diff(np.array(qd), axis=0), axis=1)
-        assert np.max(steps) <= bound * (1 + 1e-6) + 1e-12
+    sides_, tasks = sweep_F_s_through_zero(case, d, F_perp, -1.0, h)
+    committed = np.array([s.committed for s in sides_])
+    applied = np.array([s.applied for s in sides_])
+    assert committed[0] == -1.0 and committed[-1] == 1.0
+    assert np.count_nonzero(np.diff(committed)) == 1  # once, at the crossing
+    assert applied[0] == -1.0 and applied[-1] == 1.0
+    bound = 2 * T2.v_max * blend_slope(T2.beta) * h / max(np.linalg.norm(F_perp), 1.0)
+    qd = np.array([t.qd_desired for t in tasks])
+    steps = np.linalg.norm(np.diff(qd, axis=0), axis=1)
+    assert np.max(steps) <= bound * (1 + 1e-6) + 1e-12
+    assert np.max(steps) > 0.4 * bound  # the crossing is in the sweep
+
+
+@pytest.mark.parametrize("key", TYPE2_CASES)
+def test_type2_memory_is_kept_through_F_s_zero_where_the_blend_is_mostly_it(key):
+    """Where b = w(sigma / side_band) < 1/2 the remembered side outweighs
+    the induced one and a zero crossing of F*_s does not release it; the
+    applied side steps by 2b there, at eq. (19)'s speed near 0."""
+    case = type2_case(key)
+    d = only(case, TYPE2)
+    rng = np.random.default_rng(13)
+    F_perp = rng.standard_normal(6)
+    F_perp -= (d.u @ F_perp) * d.u
+    h = 1e-3
+    x = 0.1
+    b = w(x, T2.side_beta)
+    assert b < 0.5
+    sides_, tasks = sweep_F_s_through_zero(case, d, F_perp, -1.0, h, x)
+    assert all(s.committed == -1.0 for s in sides_)
+    applied = np.array([s.applied for s in sides_])
+    assert applied[0] == -1.0 and applied[-1] == pytest.approx(2 * b - 1, abs=1e-15)
+    bound = 2 * T2.v_max * blend_slope(T2.beta) * h / max(np.linalg.norm(F_perp), 1.0)
+    qd = np.array([t.qd_desired for t in tasks])
+    steps = np.linalg.norm(np.diff(qd, axis=0), axis=1)
+    assert np.max(steps) <= bound * (1 + 1e-6) + 1e-12
+
+
+@pytest.mark.parametrize("key", TYPE2_CASES)
+def test_type2_memory_against_F_s_is_kept_until_the_alignment_is_small(key):
+    """A memory opposite to sign(F*_s) at full alignment (as after a sign
+    change of the pairing at sigma = 0) is kept while |c| >
+    ``side_release`` and released at the first tick inside it; the step of
+    qd_d there is at most 2 v_max w(side_release)."""
+    case = type2_case(key)
+    d = only(case, TYPE2)
+    rng = np.random.default_rng(14)
+    F_perp = 0.5 * rng.standard_normal(6)
+    F_perp -= (d.u @ F_perp) * d.u
+    h = 1e-3
+    sides_, tasks = sweep_F_s_through_zero(case, d, F_perp, 1.0, h)
+    scale = max(np.linalg.norm(F_perp), T2.alignment_floor)
+    ts = np.arange(-0.2, 0.2 + h / 2, h)
+    c = np.array([abs(t) for t in ts]) / np.array(
+        [max(np.linalg.norm(F_perp + t * d.u), T2.alignment_floor) for t in ts]
+    )
+    committed = np.array([s.committed for s in sides_])
+    release = int(np.flatnonzero(committed == -1.0)[0])
+    assert c[0] > T2.side_release and np.all(committed[:release] == 1.0)
+    assert c[release] <= T2.side_release < c[release - 1]
+    assert committed[-1] == 1.0  # and F*_s's own crossing afterwards
+    qd = np.array([t.qd_desired for t in tasks])
+    steps = np.linalg.norm(np.diff(qd, axis=0), axis=1)
+    assert steps[release - 1] <= 2 * T2.v_max * w(T2.side_release, T2.beta) + 1e-12
+    # The step itself, from eq. (19) with the applied sides before (b (-1) +
+    # (1 - b) (+1)) and after (-1) the release (a is a unit vector).
+    b = w(0.5, T2.side_beta)
+    before = w(c[release - 1], T2.beta) * (1 - 2 * b)
+    after = -w(c[release], T2.beta)
+    assert steps[release - 1] == pytest.approx(T2.v_max * abs(after - before), rel=1e-9)
+    assert steps[release - 1] > 3 * T2.v_max * blend_slope(T2.beta) * h / scale
 
 
 @pytest.mark.parametrize("key", TYPE2_CASES)
@@ -1200,7 +1274,9 @@ def test_type2_params_refuse_a_bad_alignment_floor(bad):
 
 
 @pytest.mark.parametrize("bad", BAD_VALUES)
-@pytest.mark.parametrize("field", ["v_max", "beta", "kv", "side_band", "side_beta"])
+@pytest.mark.parametrize(
+    "field", ["v_max", "beta", "kv", "side_band", "side_beta", "side_release"]
+)
 def test_type2_params_refuse_non_positive_values(field, bad):
     with pytest.raises(ValueError, match=rf"Type2Params\.{field}"):
         Type2Params(**{field: bad})

@@ -220,7 +220,8 @@ def test_panda_trial_0_of_seed_0_reaches_its_goal():
 
 def test_ur5_trial_1_of_seed_9_releases_the_type2_memory_and_closes_in():
     """A reachable goal with the Type 2 singular value inside
-    ``Type2Params.side_band`` (4e-4 .. 6e-3) the whole run: the side taken
+    ``Type2Params.side_band`` the whole run (4e-4 .. 4e-3 before, 1.5e-3 ..
+    6e-3 now): the side taken
     while F*_s > 0 was kept after F*_s changed sign, and the rotation pushed
     the task away from the goal and lowered sigma (measured: 5.43 mm off at
     the end). With the memory released where F*_s crosses 0

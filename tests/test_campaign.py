@@ -247,6 +247,22 @@ def test_panda_trial_75_of_seed_0_keeps_the_type2_memory_near_sigma_zero():
     assert trial["command_over_limit_ticks"] == trial["law_over_limit_ticks"] == 0
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "known miss, not fixed: starts at axes137 with the goal's q4 0.05 rad "
+        "below joint 4's stop point; the paper's controller drives q4 to the "
+        "stop point (held there in 2323 of 4001 ticks) and stalls 3.93 mm off "
+        "with two directions in the neighbourhood (sigma 0.035 and 0.023), "
+        "the task command 0.38 m/s^2 unrealised; damped never reaches the "
+        "stop point and ends 8e-9 m off"
+    ),
+)
+def test_panda_trial_114_of_seed_0_reaches_its_goal():
+    trial = dut.run_trial("panda", 0, 114)
+    assert trial["goal_reached"], trial["final_position_error"]
+
+
 TASK_KEYS = (
     "robot",
     "seed",

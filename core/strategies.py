@@ -389,6 +389,16 @@ def type1_task(
     )
 
 
+def type2_alignment(
+    direction: SingularDirection, F_star: np.ndarray, params: Type2Params
+) -> float:
+    """Eq. (19)'s alignment ``c = u_s^T F* / max(|F*|, alignment_floor)``
+    (0 when both are 0): what sets the rotation's speed (``type2_task``)
+    and where the side's memory is released (``type2_side``)."""
+    scale = max(math.sqrt(F_star @ F_star), params.alignment_floor)
+    return float(direction.u @ F_star) / scale if scale > _TINY else 0.0
+
+
 def type2_task(
     direction: SingularDirection,
     *,
@@ -410,9 +420,7 @@ def type2_task(
     sign there; reading notes section 4). ``committed_side`` (default
     ``side``) is stored in the task for the strategy's memory.
     """
-    F_norm = math.sqrt(F_star @ F_star)
-    scale = max(F_norm, params.alignment_floor)
-    c = float(direction.u @ F_star) / scale if scale > _TINY else 0.0
+    c = type2_alignment(direction, F_star, params)
     if not np.any(rotation):
         eta, qd_desired = 0.0, np.zeros_like(qd)
     else:
@@ -558,10 +566,7 @@ def type2_side(
     if remembered is None or b >= 1.0:
         return Type2Side(induced, induced)
     if remembered != induced and b >= 0.5:
-        F_norm = math.sqrt(F_star @ F_star)
-        scale = max(F_norm, params.alignment_floor)
-        c = abs(float(direction.u @ F_star)) / scale if scale > _TINY else 0.0
-        if c <= params.side_release:
+        if abs(type2_alignment(direction, F_star, params)) <= params.side_release:
             remembered = induced
     return Type2Side(b * induced + (1.0 - b) * remembered, remembered)
 

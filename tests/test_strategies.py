@@ -1065,6 +1065,23 @@ def sweep_F_s_through_zero(case, d, F_perp, start_side, h, x=0.5):
     return sides_, tasks
 
 
+def perpendicular_force(d, seed, scale=1.0):
+    """A random F* (6) with no part along u_s."""
+    F = scale * np.random.default_rng(seed).standard_normal(6)
+    return F - (d.u @ F) * d.u
+
+
+def assert_qd_steps_within_crossing_bound(tasks, F_perp, h):
+    """qd_d moves by at most 2 v_max w'(0) h / max(|F_perp|, floor) per
+    step h of F*_s (eq. 19's speed is near 0 where the side steps);
+    returns the largest step."""
+    bound = 2 * T2.v_max * blend_slope(T2.beta) * h / max(np.linalg.norm(F_perp), 1.0)
+    qd = np.array([t.qd_desired for t in tasks])
+    steps = np.linalg.norm(np.diff(qd, axis=0), axis=1)
+    assert np.max(steps) <= bound * (1 + 1e-6) + 1e-12
+    return np.max(steps), bound
+
+
 @pytest.mark.parametrize("key", TYPE2_CASES)
 def test_type2_memory_follows_F_s_through_zero_inside_the_band(key):
     """Inside the band, where F*_s crosses 0 the memory takes sign(F*_s)
@@ -1075,9 +1092,7 @@ def test_type2_memory_follows_F_s_through_zero_inside_the_band(key):
     (UR5 campaign seed 9, trial 1)."""
     case = type2_case(key)
     d = only(case, TYPE2)
-    rng = np.random.default_rng(13)
-    F_perp = rng.standard_normal(6)
-    F_perp -= (d.u @ F_perp) * d.u
+    F_perp = perpendicular_force(d, 13)
     h = 1e-3
     sides_, tasks = sweep_F_s_through_zero(case, d, F_perp, -1.0, h)
     committed = np.array([s.committed for s in sides_])
@@ -1085,11 +1100,8 @@ def test_type2_memory_follows_F_s_through_zero_inside_the_band(key):
     assert committed[0] == -1.0 and committed[-1] == 1.0
     assert np.count_nonzero(np.diff(committed)) == 1  # once, at the crossing
     assert applied[0] == -1.0 and applied[-1] == 1.0
-    bound = 2 * T2.v_max * blend_slope(T2.beta) * h / max(np.linalg.norm(F_perp), 1.0)
-    qd = np.array([t.qd_desired for t in tasks])
-    steps = np.linalg.norm(np.diff(qd, axis=0), axis=1)
-    assert np.max(steps) <= bound * (1 + 1e-6) + 1e-12
-    assert np.max(steps) > 0.4 * bound  # the crossing is in the sweep
+    largest, bound = assert_qd_steps_within_crossing_bound(tasks, F_perp, h)
+    assert largest > 0.4 * bound  # the crossing is in the sweep
 
 
 @pytest.mark.parametrize("key", TYPE2_CASES)
@@ -1099,9 +1111,7 @@ def test_type2_memory_is_kept_through_F_s_zero_where_the_blend_is_mostly_it(key)
     applied side steps by 2b there, at eq. (19)'s speed near 0."""
     case = type2_case(key)
     d = only(case, TYPE2)
-    rng = np.random.default_rng(13)
-    F_perp = rng.standard_normal(6)
-    F_perp -= (d.u @ F_perp) * d.u
+    F_perp = perpendicular_force(d, 13)
     h = 1e-3
     x = 0.1
     b = w(x, T2.side_beta)
@@ -1110,10 +1120,7 @@ def test_type2_memory_is_kept_through_F_s_zero_where_the_blend_is_mostly_it(key)
     assert all(s.committed == -1.0 for s in sides_)
     applied = np.array([s.applied for s in sides_])
     assert applied[0] == -1.0 and applied[-1] == pytest.approx(2 * b - 1, abs=1e-15)
-    bound = 2 * T2.v_max * blend_slope(T2.beta) * h / max(np.linalg.norm(F_perp), 1.0)
-    qd = np.array([t.qd_desired for t in tasks])
-    steps = np.linalg.norm(np.diff(qd, axis=0), axis=1)
-    assert np.max(steps) <= bound * (1 + 1e-6) + 1e-12
+    assert_qd_steps_within_crossing_bound(tasks, F_perp, h)
 
 
 @pytest.mark.parametrize("key", TYPE2_CASES)
@@ -1124,14 +1131,12 @@ def test_type2_memory_against_F_s_is_kept_until_the_alignment_is_small(key):
     qd_d there is at most 2 v_max w(side_release)."""
     case = type2_case(key)
     d = only(case, TYPE2)
-    rng = np.random.default_rng(14)
-    F_perp = 0.5 * rng.standard_normal(6)
-    F_perp -= (d.u @ F_perp) * d.u
+    F_perp = perpendicular_force(d, 14, scale=0.5)
     h = 1e-3
     sides_, tasks = sweep_F_s_through_zero(case, d, F_perp, 1.0, h)
     scale = max(np.linalg.norm(F_perp), T2.alignment_floor)
     ts = np.arange(-0.2, 0.2 + h / 2, h)
-    c = np.array([abs(t) for t in ts]) / np.array(
+    c = np.abs(ts) / np.array(
         [max(np.linalg.norm(F_perp + t * d.u), T2.alignment_floor) for t in ts]
     )
     committed = np.array([s.committed for s in sides_])

@@ -56,6 +56,8 @@ from singularity_osc.core.classification import SingularDirection, contract_task
 from singularity_osc.core.validation import require_positive
 
 _TINY = 1e-12
+# How Type1Params.crossing picks the side at the singularity.
+CROSSING_RULES = ("posture", "headroom", "joint")
 
 
 @dataclasses.dataclass
@@ -70,18 +72,31 @@ class Type1Params:
             beta(1..3) of eq. (17) for lambda_i / lambda_min, |F*_s| / F_max
             and |c_i|.
         kv: [1/s] joint velocity gain K_v of eq. (13).
-        crossing_side: +1 or -1, the side taken when leaving from exactly the
-            singularity (where both signs of grad sigma retract the task): the
-            sign of the joint-velocity component on the joint with the largest
-            |d sigma / d q_k|. For the PUMA and Panda elbows this is the elbow
-            joint (q3 / q4), so it picks elbow up or elbow down. 0: the side
-            with the more joint-limit headroom along the motion
-            (``type1_motion``, +-v_s; ``crossing_headroom``; needs q and
-            the limits), so that leaving
-            an exact singularity does not drive a joint into its limit
-            (measured: a Panda start at the outstretched singularity, q4 =
-            -0.467, left toward q4 -> 0 and stopped 0.05 rad before the q4
-            limit, 11 mm from a reachable goal).
+        crossing: how the side is chosen when leaving from exactly the
+            singularity, where both signs of grad sigma retract the task alike
+            (to second order), so the task cannot choose:
+
+            - ``"posture"`` (default): the side whose motion
+              (``type1_motion``, +-v_s) goes toward the nominal posture of the
+              null-space task (``crossing_toward_posture``; needs q and
+              q_nominal). It keeps the arm in the branch its posture task
+              prefers: for the Panda the bent elbow (nominal q4 = -2.36, 89 %
+              of q4's range), not the 0.4 rad hyperextended branch between the
+              outstretched singularity (q4 = -0.467) and q4's upper limit.
+              Measured on Panda campaign seed 0, final position error against
+              ``"headroom"``: trial 304 16.9 -> 0.00 mm (headroom chose the
+              hyperextended side, 0.49 rad to q4's limit against 0.33 to q2's
+              on the other, and q3 and q4 stopped at their stop points), trial
+              890 2.91 -> 0.01 mm.
+            - ``"headroom"``: the side with more joint-limit headroom along
+              the motion (``crossing_headroom``; needs q and the limits).
+              Measured against ``"joint"``: a Panda start at the outstretched
+              singularity left toward q4 -> 0 and stopped 0.05 rad before
+              q4's limit, 11 mm from a reachable goal.
+            - ``"joint"``: the joint with the largest |d sigma / d q_k| moves
+              in the ``crossing_side`` direction (for the PUMA and Panda
+              elbows, q3 / q4: elbow up or elbow down).
+        crossing_side: +1 or -1, the sign of ``crossing = "joint"``.
         virtual_step: [rad] size of the virtual displacement along
             +-grad sigma that tells, at the singularity, which way the task
             moves away from it.
@@ -105,7 +120,7 @@ class Type1Params:
 
     ``v_max`` is 1.0 rad/s: at 0.5 the retraction of panda_type1 lagged its
     returning goal by 0.26 m (the strategy sets how fast the arm leaves the
-    boundary). ``crossing_side`` is 0 by default (joint-limit headroom).
+    boundary).
     """
 
     v_max: float = 1.0
@@ -114,7 +129,8 @@ class Type1Params:
     beta_force: float = 3.0
     beta_alignment: float = 3.0
     kv: float = 20.0
-    crossing_side: int = 0
+    crossing: str = "posture"
+    crossing_side: int = 1
     virtual_step: float = 1e-2
     zero_band: float = 1e-3
     beta_zero: float = 1.0
@@ -134,9 +150,14 @@ class Type1Params:
             "sign_band",
         ):
             require_positive("Type1Params", name, getattr(self, name))
-        if self.crossing_side not in (1, -1, 0):
+        if self.crossing not in CROSSING_RULES:
             raise ValueError(
-                "Type1Params.crossing_side must be +1, -1 or 0, got "
+                f"Type1Params.crossing must be one of {CROSSING_RULES}, got "
+                f"{self.crossing!r}"
+            )
+        if self.crossing_side not in (1, -1):
+            raise ValueError(
+                "Type1Params.crossing_side must be +1 or -1, got "
                 f"{self.crossing_side!r}"
             )
 
@@ -274,6 +295,36 @@ def crossing_headroom(
     return side
 
 
+def crossing_toward_posture(
+    motion: np.ndarray, q: np.ndarray, q_nominal: np.ndarray
+) -> float:
+    """+1 or -1: the sign s for which a motion along ``s motion`` goes toward
+    ``q_nominal`` (the sign of ``motion . (q_nominal - q)``; +1 at a tie).
+    Invariant to the sign of the SVD pair, as ``type1_motion`` is."""
+    return 1.0 if float(motion @ (q_nominal - q)) >= 0.0 else -1.0
+
+
+def _crossing_sign(motion, g_hat, params, q, q_lower, q_upper, q_nominal) -> float:
+    """The side of ``type1_task``'s motion at the singularity
+    (``Type1Params.crossing``)."""
+    if params.crossing == "joint":
+        # The joint with the largest |d sigma / d q_k| moves in the
+        # crossing_side direction.
+        k = int(np.argmax(np.abs(g_hat)))
+        return params.crossing_side * (1.0 if motion[k] >= 0 else -1.0)
+    if params.crossing == "posture":
+        if q is None or q_nominal is None:
+            raise ValueError(
+                'type1_task: Type1Params.crossing = "posture" needs q and q_nominal'
+            )
+        return crossing_toward_posture(motion, q, q_nominal)
+    if q is None or q_lower is None or q_upper is None:
+        raise ValueError(
+            'type1_task: Type1Params.crossing = "headroom" needs q, q_lower and q_upper'
+        )
+    return crossing_headroom(motion, q, q_lower, q_upper)
+
+
 def type1_motion(
     direction: SingularDirection, g_hat: np.ndarray, sign_band: float
 ) -> np.ndarray:
@@ -307,6 +358,7 @@ def type1_task(
     q: np.ndarray | None = None,
     q_lower: np.ndarray | None = None,
     q_upper: np.ndarray | None = None,
+    q_nominal: np.ndarray | None = None,
 ) -> SjsTask:
     """Eqs. (15)-(18) for one Type 1 direction.
 
@@ -327,7 +379,9 @@ def type1_task(
     displacement along u_s that a virtual step along +-grad sigma produces
     (second order, the same for both signs) is compared with F*_s. If they
     agree the task wants to retract, and the strategy moves along
-    ``type1_motion`` on the ``crossing_side`` at the away speed (eq. 18).
+    ``type1_motion`` on the side ``Type1Params.crossing`` picks (q and
+    q_nominal, or q and the limits q_lower, q_upper, as it needs) at the away
+    speed (eq. 18).
     Otherwise the task pushes further out: the toward speed, whose lambda
     term (eq. 17) is zero there, holds the posture.
     """
@@ -352,18 +406,7 @@ def type1_task(
             qd_desired = np.zeros_like(qd)
         else:
             motion = type1_motion(direction, g_hat, params.sign_band)
-            if params.crossing_side == 0:
-                if q is None or q_lower is None or q_upper is None:
-                    raise ValueError(
-                        "type1_task: Type1Params.crossing_side = 0 needs q, "
-                        "q_lower and q_upper"
-                    )
-                sign = crossing_headroom(motion, q, q_lower, q_upper)
-            else:
-                # The joint with the largest |d sigma / d q_k| moves in the
-                # crossing_side direction.
-                k = int(np.argmax(np.abs(g_hat)))
-                sign = params.crossing_side * (1.0 if motion[k] >= 0 else -1.0)
+            sign = _crossing_sign(motion, g_hat, params, q, q_lower, q_upper, q_nominal)
             eta = float(force)
             qd_desired = (params.v_max * eta * sign) * motion
     else:

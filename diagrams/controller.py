@@ -215,11 +215,12 @@ def _build(plant, info: RobotInfo, variant, params: ControllerParams, q_nominal)
     task = b.AddNamedSystem(
         "task_command", TaskCommand(params.task_gains, params.exit_transition, dt)
     )
+    q_nominal = info.nominal_q if q_nominal is None else q_nominal
     torque = b.AddNamedSystem(
         "osc_torque",
         OscTorque(
             n,
-            info.nominal_q if q_nominal is None else q_nominal,
+            q_nominal,
             variant=variant,
             params=params.osc,
             jparse_params=params.jparse,
@@ -260,7 +261,7 @@ def _build(plant, info: RobotInfo, variant, params: ControllerParams, q_nominal)
         )
         type1 = b.AddNamedSystem(
             "type1_strategy",
-            Type1Strategy(n, params.type1, info.q_lower, info.q_upper),
+            Type1Strategy(n, params.type1, info.q_lower, info.q_upper, q_nominal),
         )
         type2 = b.AddNamedSystem("type2_strategy", Type2Strategy(n, params.type2, dt))
         classification = classifier.get_output_port_classification()

@@ -182,10 +182,12 @@ class Type1Strategy(_StrategyBase):
 
     Args:
         num_joints: n.
-        params: ``Type1Params`` (speeds, blending, gain, crossing side).
+        params: ``Type1Params`` (speeds, blending, gain, crossing rule).
         q_lower, q_upper: [rad] (n) the joint limits, for
-            ``crossing_side = 0`` (the side with more headroom); required
-            then.
+            ``Type1Params.crossing = "headroom"``; required then.
+        q_nominal: [rad] (n) the posture target of the null-space task (the
+            one ``OscTorque`` is given), for ``crossing = "posture"`` (the
+            default); required then.
     """
 
     _label = "type1"
@@ -196,19 +198,29 @@ class Type1Strategy(_StrategyBase):
         params: Type1Params | None = None,
         q_lower=None,
         q_upper=None,
+        q_nominal=None,
     ):
         super().__init__(num_joints)
         self._params = params if params is not None else Type1Params()
-        self._q_lower = self._q_upper = None
+        if not isinstance(self._params, Type1Params):
+            raise ValueError("Type1Strategy: params must be Type1Params")
+        self._q_lower = self._q_upper = self._q_nominal = None
         if q_lower is not None or q_upper is not None:
             self._q_lower = _joint_vector("q_lower", q_lower, self._n)
             self._q_upper = _joint_vector("q_upper", q_upper, self._n)
             if not np.all(self._q_lower < self._q_upper):
                 raise ValueError("Type1Strategy: q_lower must be below q_upper")
-        elif self._params.crossing_side == 0:
+        elif self._params.crossing == "headroom":
             raise ValueError(
-                "Type1Strategy: Type1Params.crossing_side = 0 needs the joint "
-                "limits q_lower and q_upper"
+                'Type1Strategy: Type1Params.crossing = "headroom" needs the '
+                "joint limits q_lower and q_upper"
+            )
+        if q_nominal is not None:
+            self._q_nominal = _joint_vector("q_nominal", q_nominal, self._n)
+        elif self._params.crossing == "posture":
+            raise ValueError(
+                'Type1Strategy: Type1Params.crossing = "posture" needs q_nominal '
+                "(the posture target of the null-space task)"
             )
         self._declare_outputs()
 
@@ -234,6 +246,7 @@ class Type1Strategy(_StrategyBase):
                             q=rq.q,
                             q_lower=self._q_lower,
                             q_upper=self._q_upper,
+                            q_nominal=self._q_nominal,
                         )
             out.append(tuple(tasks))
         return tuple(out)

@@ -133,7 +133,7 @@ def strategy(cls, pose: str):
     rq, tick = quantities(pose)
     info = puma()[1]
     s = (
-        Type1Strategy(6, PARAMS.type1, info.q_lower, info.q_upper)
+        Type1Strategy(6, PARAMS.type1, info.q_lower, info.q_upper, info.nominal_q)
         if cls is Type1Strategy
         else Type2Strategy(6, PARAMS.type2)
     )
@@ -588,7 +588,7 @@ NOT_STRICTLY_POSITIVE = {
     ("ClassifierParams", "wide_zero_tolerance"): (1e-9, 0.0, math.nan),  # >= narrow
     ("WeightParams", "inner"): (1.0, 0.0, math.nan),  # (0, 1)
     ("WeightParams", "late_outer"): (0.1, 1.5, math.nan),  # (late_inner, 1]
-    ("Type1Params", "crossing_side"): (2, -2, math.nan),  # +1, -1 or 0
+    ("Type1Params", "crossing_side"): (0, 2, -2, math.nan),  # +1 or -1
     ("Type2Params", "alignment_floor"): (-1.0, math.nan, math.inf),  # >= 0
     ("JointLimitParams", "velocity_fraction"): (0.0, 1.5, math.nan),  # (0, 1]
 }

@@ -148,6 +148,7 @@ def type1_arguments(case, F):
         q=case.q,
         q_lower=info.q_lower,
         q_upper=info.q_upper,
+        q_nominal=info.nominal_q,
     )
 
 
@@ -578,7 +579,7 @@ def expected_away_at(case, d, F, params=T1):
     m = along_v(d, params)
     eta = w(abs(d.u @ F) / params.f_max, params.beta_force)
     qd_d = params.v_max * eta * params.crossing_side * np.sign(m[k]) * m
-    return eta, qd_d
+    return eta, qd_d  # of crossing = "joint"
 
 
 @pytest.mark.parametrize("key", AT_TYPE1)
@@ -600,7 +601,7 @@ def test_type1_at_the_singularity_toward_holds_the_posture(key):
 def test_type1_at_the_singularity_away_crosses_on_the_chosen_side(key, crossing_side):
     case = at_type1(key)
     d = only(case, TYPE1)
-    params = dataclasses.replace(T1, crossing_side=crossing_side)
+    params = dataclasses.replace(T1, crossing="joint", crossing_side=crossing_side)
     F = 1.2 * np.r_[-case.outward, 0.1, 0.0, -0.2]  # pull inward: retract
     t = run_type1(case, d, F, params)
     eta, qd_d = expected_away_at(case, d, F, params)
@@ -626,8 +627,9 @@ def test_type1_crossing_side_picks_the_opposite_posture(key):
     case = at_type1(key)
     d = only(case, TYPE1)
     F = np.r_[-case.outward, 0, 0, 0]
-    up = run_type1(case, d, F, dataclasses.replace(T1, crossing_side=1))
-    down = run_type1(case, d, F, dataclasses.replace(T1, crossing_side=-1))
+    joint = dataclasses.replace(T1, crossing="joint")
+    up = run_type1(case, d, F, dataclasses.replace(joint, crossing_side=1))
+    down = run_type1(case, d, F, dataclasses.replace(joint, crossing_side=-1))
     np.testing.assert_allclose(down.qd_desired, -up.qd_desired, atol=1e-15)
     assert np.linalg.norm(up.qd_desired) > 0.1
     # The elbow leaves the lock angle on opposite sides.
@@ -658,8 +660,9 @@ def test_type1_at_the_singularity_is_invariant_to_sign_flips(key, flip_u, flip_v
     np.testing.assert_allclose(
         hand_flipped(d, False, False, case.rq.H).grad_sigma, d.grad_sigma, atol=1e-15
     )
-    for crossing_side in (1, -1):
-        params = dataclasses.replace(T1, crossing_side=crossing_side)
+    rules = [("joint", 1), ("joint", -1), ("headroom", 1), ("posture", 1)]
+    for crossing, crossing_side in rules:
+        params = dataclasses.replace(T1, crossing=crossing, crossing_side=crossing_side)
         for sign in (1.0, -1.0):
             F = 1.2 * np.r_[sign * case.outward, 0.1, 0.0, -0.2]
             a = run_type1(case, d, F, params)
@@ -711,30 +714,66 @@ def test_crossing_headroom_picks_the_side_with_more_room():
 
 
 @pytest.mark.parametrize("key", AT_TYPE1)
-def test_type1_at_the_singularity_with_crossing_side_0_leaves_toward_more_room(key):
+def test_type1_at_the_singularity_with_headroom_leaves_toward_more_room(key):
     case = at_type1(key)
     d = only(case, TYPE1)
     info = robot_plant(case.name)[1]
     F = 1.2 * np.r_[-case.outward, 0.1, 0.0, -0.2]  # pull inward: retract
-    t = run_type1(case, d, F)  # T1: crossing_side 0
-    assert T1.crossing_side == 0 and not t.toward
+    params = dataclasses.replace(T1, crossing="headroom")
+    t = run_type1(case, d, F, params)
+    assert not t.toward
     # The motion is along +-v_s (signed like grad sigma's part on it).
     m = unit(along_v(d))
     plus = walked_headroom(m, case.q, info.q_lower, info.q_upper)
     minus = walked_headroom(-m, case.q, info.q_lower, info.q_upper)
     assert abs(plus - minus) > 0.05
     side = 1.0 if plus > minus else -1.0
-    eta, _ = expected_away_at(case, d, F, dataclasses.replace(T1, crossing_side=1))
+    eta, _ = expected_away_at(case, d, F, dataclasses.replace(T1, crossing="joint"))
     np.testing.assert_allclose(
         t.qd_desired, side * T1.v_max * eta * along_v(d), atol=1e-12
     )
-    # Without q and the limits crossing_side 0 cannot decide.
-    with pytest.raises(ValueError, match="crossing_side"):
-        type1_task(
-            d,
-            params=T1,
-            **{**type1_arguments(case, F), "q": None, "q_lower": None},
+
+
+@pytest.mark.parametrize("key", AT_TYPE1)
+def test_type1_at_the_singularity_leaves_toward_the_nominal_posture(key):
+    # The default rule: of the two sides, the one whose first step brings q
+    # nearer the posture target (measured by the distance itself, not by the
+    # sign the package computes), whichever target: the robot's nominal
+    # posture and a target mirrored through q along v_s, which must flip it.
+    assert T1.crossing == "posture"
+    case = at_type1(key)
+    d = only(case, TYPE1)
+    info = robot_plant(case.name)[1]
+    F = 1.2 * np.r_[-case.outward, 0.1, 0.0, -0.2]  # pull inward: retract
+    m = unit(along_v(d))
+    along = m @ (info.nominal_q - case.q)
+    assert abs(along) > 0.01  # the two sides differ at first order
+    targets = [info.nominal_q, info.nominal_q - 2.0 * along * m]
+    sides = []
+    for target in targets:
+        t = type1_task(
+            d, params=T1, **{**type1_arguments(case, F), "q_nominal": target}
         )
+        assert not t.toward and np.linalg.norm(t.qd_desired) > 0.1
+        step = 1e-3 * unit(t.qd_desired)
+        gap = np.linalg.norm(target - case.q)
+        assert np.linalg.norm(target - (case.q + step)) < gap
+        assert np.linalg.norm(target - (case.q - step)) > gap
+        sides.append(unit(t.qd_desired))
+    np.testing.assert_allclose(sides[1], -sides[0], atol=1e-12)
+
+
+def test_type1_crossing_rules_say_what_they_need():
+    case = at_type1("puma_elbow_lock")
+    d = only(case, TYPE1)
+    F = 1.2 * np.r_[-case.outward, 0.1, 0.0, -0.2]
+    arguments = type1_arguments(case, F)
+    for crossing, missing in (("posture", "q_nominal"), ("headroom", "q_lower")):
+        params = dataclasses.replace(T1, crossing=crossing)
+        with pytest.raises(ValueError, match=f'crossing = "{crossing}" needs'):
+            type1_task(d, params=params, **{**arguments, missing: None})
+        with pytest.raises(ValueError, match=f'crossing = "{crossing}" needs'):
+            type1_task(d, params=params, **{**arguments, "q": None})
 
 
 def blend_slope(beta):
@@ -768,7 +807,7 @@ def test_blended_type1_is_type1_above_the_zero_band(key, inward):
 def test_blended_type1_at_sigma_zero_is_the_at_singularity_branch(key, crossing_side):
     case = at_type1(key)
     d = only(case, TYPE1)
-    params = dataclasses.replace(T1, crossing_side=crossing_side)
+    params = dataclasses.replace(T1, crossing="joint", crossing_side=crossing_side)
     # Away (pull inward): eq. (18)'s crossing at the force speed.
     F = 1.2 * np.r_[-case.outward, 0.1, 0.0, -0.2]
     t = run_blended(case, dataclasses.replace(d, sigma=0.0), F, params)
@@ -1259,16 +1298,24 @@ def test_type1_params_refuse_non_positive_values(field, bad):
         Type1Params(**{field: bad})
 
 
-@pytest.mark.parametrize("bad", [2, -2, 0.5, math.nan])
-def test_type1_params_refuse_a_crossing_side_other_than_plus_minus_one_or_0(bad):
+@pytest.mark.parametrize("bad", [0, 2, -2, 0.5, math.nan])
+def test_type1_params_refuse_a_crossing_side_other_than_plus_minus_one(bad):
     with pytest.raises(ValueError, match="crossing_side"):
         Type1Params(crossing_side=bad)
 
 
-def test_type1_params_accept_both_crossing_sides_and_headroom():
+@pytest.mark.parametrize("bad", ["elbow", "", 0, None])
+def test_type1_params_refuse_an_unknown_crossing_rule(bad):
+    with pytest.raises(ValueError, match=r"Type1Params\.crossing must be one of"):
+        Type1Params(crossing=bad)
+
+
+def test_type1_params_accept_every_crossing_rule_and_both_sides():
     assert Type1Params(crossing_side=-1).crossing_side == -1
     assert Type1Params(crossing_side=1).crossing_side == 1
-    assert Type1Params().crossing_side == 0  # the default: joint-limit headroom
+    for rule in ("posture", "headroom", "joint"):
+        assert Type1Params(crossing=rule).crossing == rule
+    assert Type1Params().crossing == "posture"  # the default
 
 
 @pytest.mark.parametrize("bad", [-0.1, math.nan, math.inf])

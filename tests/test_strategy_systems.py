@@ -26,6 +26,7 @@ from singularity_osc.core.jparse_law import jparse_acceleration
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.core.strategies import (
     SjsTask,
+    Type1Params,
     blended_type1_task,
     rotation_direction,
     strategy_gamma,
@@ -110,7 +111,11 @@ def port_names(system):
 
 def type1(x: Inputs):
     return Type1Strategy(
-        x.info.num_joints, params(x.name).type1, x.info.q_lower, x.info.q_upper
+        x.info.num_joints,
+        params(x.name).type1,
+        x.info.q_lower,
+        x.info.q_upper,
+        x.info.nominal_q,
     )
 
 
@@ -151,6 +156,7 @@ def expected_type1(x: Inputs, F):
                         q=x.rq.q,
                         q_lower=x.info.q_lower,
                         q_upper=x.info.q_upper,
+                        q_nominal=x.info.nominal_q,
                     )
                 )
             else:
@@ -402,8 +408,14 @@ def test_strategies_refuse_robot_quantities_of_another_robot(cls):
 
 
 def test_strategies_refuse_bad_arguments():
-    with pytest.raises(ValueError, match="crossing_side = 0 needs the joint"):
+    with pytest.raises(ValueError, match='crossing = "posture" needs q_nominal'):
         Type1Strategy(6)
+    with pytest.raises(ValueError, match='crossing = "headroom" needs the joint'):
+        Type1Strategy(6, Type1Params(crossing="headroom"), q_nominal=np.zeros(6))
+    with pytest.raises(ValueError, match="q_nominal"):
+        Type1Strategy(6, q_nominal=np.zeros(5))
+    with pytest.raises(ValueError, match="params must be Type1Params"):
+        Type1Strategy(6, params=object(), q_nominal=np.zeros(6))
     with pytest.raises(ValueError, match="q_lower"):
         Type1Strategy(6, q_lower=np.zeros(5), q_upper=np.ones(6))
     with pytest.raises(ValueError, match="below q_upper"):

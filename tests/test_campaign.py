@@ -235,6 +235,21 @@ def test_ur5_trial_1_of_seed_9_releases_the_type2_memory_and_closes_in():
     assert trial["max_velocity_ratio"] < 1.0
 
 
+def test_panda_trial_304_of_seed_0_leaves_the_singularity_toward_its_posture():
+    """Starts at the outstretched singularity (q4 = -0.467) with the goal's
+    q4 at -1.03, on the bent-elbow side. Leaving it by joint-limit headroom
+    (``Type1Params.crossing = "headroom"``, the rule before) took the
+    hyperextended side toward q4's upper limit (0.49 rad of room against
+    0.33 to q2's limit on the other) and stalled with q3 and q4 at their
+    stop points (measured: 16.9 mm off); toward the nominal posture (q4 =
+    -2.36) it reaches the goal."""
+    trial = dut.run_trial("panda", 0, 304)
+    assert trial["goal_reachable"] and trial["start_family"] == "outstretched"
+    assert trial["goal_reached"], trial["final_position_error"]
+    assert trial["command_over_limit_ticks"] == 0
+    assert trial["max_velocity_ratio"] < 1.0
+
+
 def test_panda_trial_75_of_seed_0_keeps_the_type2_memory_near_sigma_zero():
     """Starts exactly singular with F* = 0: the Type 2 side is remembered
     from the first tick and F*_s changes sign on the second, at sigma ~ 0,

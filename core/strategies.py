@@ -77,17 +77,18 @@ class Type1Params:
             (to second order), so the task cannot choose:
 
             - ``"posture"`` (default): the side whose motion
-              (``type1_motion``, +-v_s) goes toward the nominal posture of the
-              null-space task (``crossing_toward_posture``; needs q and
-              q_nominal). It keeps the arm in the branch its posture task
-              prefers: for the Panda the bent elbow (nominal q4 = -2.36, 89 %
-              of q4's range), not the 0.4 rad hyperextended branch between the
-              outstretched singularity (q4 = -0.467) and q4's upper limit.
-              Measured on Panda campaign seed 0, final position error against
-              ``"headroom"``: trial 304 16.9 -> 0.00 mm (headroom chose the
-              hyperextended side, 0.49 rad to q4's limit against 0.33 to q2's
-              on the other, and q3 and q4 stopped at their stop points), trial
-              890 2.91 -> 0.01 mm.
+              (``type1_motion``, +-v_s) brings the joints that move sigma
+              toward the nominal posture of the null-space task
+              (``crossing_toward_posture``, weighted by grad sigma squared;
+              needs q and q_nominal). It keeps the arm in the branch its
+              posture task prefers: for the Panda the bent elbow (nominal
+              q4 = -2.36, 87 % of q4's range), not the 0.4 rad hyperextended
+              branch between the outstretched singularity (q4 = -0.467) and
+              q4's upper limit. Measured on Panda campaign seed 0, final
+              position error against ``"headroom"``: trial 304 16.9 -> 0.00
+              mm (headroom chose the hyperextended side, 0.49 rad of room
+              against 0.33 to q2's limit on the other, and q3 and q4 stopped
+              at their stop points), trial 890 2.91 -> 0.01 mm.
             - ``"headroom"``: the side with more joint-limit headroom along
               the motion (``crossing_headroom``; needs q and the limits).
               Measured against ``"joint"``: a Panda start at the outstretched
@@ -296,12 +297,23 @@ def crossing_headroom(
 
 
 def crossing_toward_posture(
-    motion: np.ndarray, q: np.ndarray, q_nominal: np.ndarray
+    motion: np.ndarray, g_hat: np.ndarray, q: np.ndarray, q_nominal: np.ndarray
 ) -> float:
-    """+1 or -1: the sign s for which a motion along ``s motion`` goes toward
-    ``q_nominal`` (the sign of ``motion . (q_nominal - q)``; +1 at a tie).
-    Invariant to the sign of the SVD pair, as ``type1_motion`` is."""
-    return 1.0 if float(motion @ (q_nominal - q)) >= 0.0 else -1.0
+    """+1 or -1: the sign s for which a motion along ``s motion`` brings the
+    joints that move sigma toward ``q_nominal``: the sign of ``sum_k g_k^2
+    motion_k (q_nominal_k - q_k)`` (g = ``g_hat``, the unit grad sigma; +1 at
+    a tie).
+
+    Weighted by ``g_k^2`` because the joints that move sigma decide which
+    branch the arm leaves into (the elbow at an elbow singularity); the
+    unweighted posture error ``motion . (q_nominal - q)`` also counts
+    joints far from their nominal values that the motion barely uses, and
+    changed sign from tick to tick (measured: Panda campaign seed 0 trial
+    172 from the outstretched singularity, the command stepping by 0.9 N m
+    per tick, the rate rows' bound, instead of 0.087). Invariant to the
+    sign of the SVD pair, as ``type1_motion`` and ``g_hat`` squared are."""
+    x = float((g_hat * g_hat) @ (motion * (q_nominal - q)))
+    return 1.0 if x >= 0.0 else -1.0
 
 
 def _crossing_sign(motion, g_hat, params, q, q_lower, q_upper, q_nominal) -> float:
@@ -317,7 +329,7 @@ def _crossing_sign(motion, g_hat, params, q, q_lower, q_upper, q_nominal) -> flo
             raise ValueError(
                 'type1_task: Type1Params.crossing = "posture" needs q and q_nominal'
             )
-        return crossing_toward_posture(motion, q, q_nominal)
+        return crossing_toward_posture(motion, g_hat, q, q_nominal)
     if q is None or q_lower is None or q_upper is None:
         raise ValueError(
             'type1_task: Type1Params.crossing = "headroom" needs q, q_lower and q_upper'

@@ -737,30 +737,37 @@ def test_type1_at_the_singularity_with_headroom_leaves_toward_more_room(key):
 @pytest.mark.parametrize("key", AT_TYPE1)
 def test_type1_at_the_singularity_leaves_toward_the_nominal_posture(key):
     # The default rule: of the two sides, the one whose first step brings q
-    # nearer the posture target (measured by the distance itself, not by the
-    # sign the package computes), whichever target: the robot's nominal
-    # posture and a target mirrored through q along v_s, which must flip it.
+    # nearer the posture target in the distance that weighs each joint by
+    # (d sigma / d q_k)^2 (measured on the step itself, not by the sign the
+    # package computes), for the robot's nominal posture and for that
+    # target mirrored through q, which must flip the side.
     assert T1.crossing == "posture"
     case = at_type1(key)
     d = only(case, TYPE1)
     info = robot_plant(case.name)[1]
     F = 1.2 * np.r_[-case.outward, 0.1, 0.0, -0.2]  # pull inward: retract
-    m = unit(along_v(d))
-    along = m @ (info.nominal_q - case.q)
-    assert abs(along) > 0.01  # the two sides differ at first order
-    targets = [info.nominal_q, info.nominal_q - 2.0 * along * m]
+    weight = unit(d.grad_sigma) ** 2
+    m = along_v(d)
+    assert abs(weight @ (m * (info.nominal_q - case.q))) > 1e-3  # not a tie
+
+    def distance(target, p):
+        return float(weight @ (target - p) ** 2)
+
     sides = []
-    for target in targets:
-        t = type1_task(
-            d, params=T1, **{**type1_arguments(case, F), "q_nominal": target}
-        )
+    for target in (info.nominal_q, 2.0 * case.q - info.nominal_q):
+        arguments = {**type1_arguments(case, F), "q_nominal": target}
+        t = type1_task(d, params=T1, **arguments)
         assert not t.toward and np.linalg.norm(t.qd_desired) > 0.1
-        step = 1e-3 * unit(t.qd_desired)
-        gap = np.linalg.norm(target - case.q)
-        assert np.linalg.norm(target - (case.q + step)) < gap
-        assert np.linalg.norm(target - (case.q - step)) > gap
+        step = 1e-4 * unit(t.qd_desired)
+        gap = distance(target, case.q)
+        assert distance(target, case.q + step) < gap < distance(target, case.q - step)
         sides.append(unit(t.qd_desired))
     np.testing.assert_allclose(sides[1], -sides[0], atol=1e-12)
+    # Where the elbow decides (its |d sigma / d q| the largest), the elbow
+    # moves toward its nominal angle: the bent side, not the hyperextended
+    # one, at the Panda's outstretched singularity.
+    k = ELBOW[case.name]
+    assert np.sign(sides[0][k]) == np.sign(info.nominal_q[k] - case.q[k])
 
 
 def test_type1_crossing_rules_say_what_they_need():

@@ -262,7 +262,7 @@ def test_retracting_from_the_double_zero_crosses_on_the_chosen_side(crossing_sid
     # going (eq. 18: away from the singularity).
     q0 = np.array(PUMA_POSES["elbow_wrist_double"])
     params = default_controller_params("puma560")
-    params.type1 = Type1Params(crossing_side=crossing_side)
+    params.type1 = Type1Params(crossing="joint", crossing_side=crossing_side)
     simulator, logs, _ = closed_loop(
         "puma560", "paper", q0, params, goal_shift=-0.05 * reach_direction(q0)
     )

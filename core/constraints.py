@@ -63,6 +63,7 @@ import dataclasses
 
 import numpy as np
 
+from singularity_osc.core.compiled import VECTOR, jit, types
 from singularity_osc.core.validation import require_positive_fields
 
 _TINY = 1e-12
@@ -168,33 +169,73 @@ def joint_acceleration_bounds(
     Always feasible: ``hi - lo >= k (v_cap_up + v_cap_lo)`` is positive while
     the joint range exceeds twice the margin, and ``hi_v - lo_v = 2 k v_safe``.
     """
-    k = params.velocity_gain
-    v_safe = params.velocity_fraction * np.asarray(v_limit, dtype=float)
-    hi_v = k * (v_safe - qd)
-    lo_v = -k * (v_safe + qd)
-    d_up = (q_upper - params.position_margin) - q
-    d_lo = q - (q_lower + params.position_margin)
-    # Past a stop point the cap pushes back, at most at v_safe / 2.
-    cap_up = np.maximum(
-        braking_speed_cap(d_up, params.braking_acceleration, params.braking_time),
-        -0.5 * v_safe,
+    vectors = [_vector(x) for x in (q, qd, q_lower, q_upper, v_limit)]
+    if len({len(x) for x in vectors}) != 1:
+        raise ValueError(
+            "joint_acceleration_bounds: q, qd, q_lower, q_upper and v_limit "
+            f"must have the same length, got {[len(x) for x in vectors]}"
+        )
+    lo, hi, binding_lo, binding_hi = _acceleration_bounds(
+        *vectors,
+        float(params.velocity_gain),
+        float(params.velocity_fraction),
+        float(params.position_margin),
+        float(params.braking_acceleration),
+        float(params.braking_time),
     )
-    cap_lo = np.maximum(
-        braking_speed_cap(d_lo, params.braking_acceleration, params.braking_time),
-        -0.5 * v_safe,
-    )
-    hi_p = k * (cap_up - qd)
-    lo_p = -k * (cap_lo + qd)
-    hi = np.minimum(hi_v, hi_p)
-    lo = np.maximum(lo_v, lo_p)
-    # Both caps cannot be negative at once (range > 2 margins), so lo < hi;
-    # guard anyway: a crossing keeps the midpoint.
-    bad = lo > hi
-    if np.any(bad):
-        mid = 0.5 * (lo + hi)
-        lo = np.where(bad, mid, lo)
-        hi = np.where(bad, mid, hi)
-    return JointBounds(lo, hi, lo_p > lo_v, hi_p < hi_v)
+    return JointBounds(lo, hi, binding_lo, binding_hi)
+
+
+def _vector(x) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=float)
+
+
+@jit((VECTOR,) * 5 + (types.float64,) * 5)
+def _acceleration_bounds(
+    q, qd, q_lower, q_upper, v_limit, k, fraction, margin, a_b, T_b
+):
+    """``joint_acceleration_bounds`` per joint, compiled: one call in place
+    of some thirty numpy calls on 7-vectors (about 40 us a tick in every
+    variant, measured with ``bench``); the same operations in the same order
+    as ``braking_speed_cap`` (``tests/test_constraints.py`` checks them
+    bitwise against numpy). Returns (lo, hi, position_binding_lo,
+    position_binding_hi)."""
+    n = q.shape[0]
+    lo = np.empty(n)
+    hi = np.empty(n)
+    binding_lo = np.empty(n, dtype=np.bool_)
+    binding_hi = np.empty(n, dtype=np.bool_)
+    c = a_b * T_b
+    for j in range(n):
+        v_safe = fraction * v_limit[j]
+        hi_v = k * (v_safe - qd[j])
+        lo_v = -k * (v_safe + qd[j])
+        d_up = (q_upper[j] - margin) - q[j]
+        d_lo = q[j] - (q_lower[j] + margin)
+        # braking_speed_cap, then at most v_safe / 2 back past a stop point.
+        if d_up >= 0.0:
+            cap_up = c * (np.sqrt(1.0 + 2.0 * d_up / (c * T_b)) - 1.0)
+        else:
+            cap_up = d_up / T_b
+        if d_lo >= 0.0:
+            cap_lo = c * (np.sqrt(1.0 + 2.0 * d_lo / (c * T_b)) - 1.0)
+        else:
+            cap_lo = d_lo / T_b
+        cap_up = max(cap_up, -0.5 * v_safe)
+        cap_lo = max(cap_lo, -0.5 * v_safe)
+        hi_p = k * (cap_up - qd[j])
+        lo_p = -k * (cap_lo + qd[j])
+        h = min(hi_v, hi_p)
+        lw = max(lo_v, lo_p)
+        # Both caps cannot be negative at once (range > 2 margins), so lo <
+        # hi; guard anyway: a crossing keeps the midpoint.
+        if lw > h:
+            lw = h = 0.5 * (lw + h)
+        lo[j] = lw
+        hi[j] = h
+        binding_lo[j] = lo_p > lo_v
+        binding_hi[j] = hi_p < hi_v
+    return lo, hi, binding_lo, binding_hi
 
 
 def task_metric(J: np.ndarray, A: np.ndarray, params: JointLimitParams) -> np.ndarray:
@@ -413,19 +454,54 @@ def torque_rows(
     tick's torque +- ``rate_fraction`` times ``torque_step`` when both are
     given. Returns (lo, hi, rate_lo, rate_hi): the last two are the joints
     whose side is set by the rate."""
-    hi = np.asarray(torque_limit, dtype=float)
-    lo = -hi
+    hi = _vector(torque_limit)
     if torque_previous is None or torque_step is None:
         none = np.zeros(len(hi), dtype=bool)
-        return lo, hi, none, none
-    step = rate_fraction * np.asarray(torque_step, dtype=float)
-    rate_lo = torque_previous - step
-    rate_hi = torque_previous + step
-    # A last torque outside the limits (not one this layer gave) must not
-    # make the box empty: the limit side then wins.
-    new_lo = np.minimum(np.maximum(lo, rate_lo), hi)
-    new_hi = np.maximum(np.minimum(hi, rate_hi), lo)
-    return new_lo, new_hi, rate_lo > lo, rate_hi < hi
+        return -hi, hi, none, none
+    step = np.asarray(torque_step, dtype=float)
+    if step.ndim == 0:  # one step for every joint
+        step = np.full(len(hi), float(step))
+    previous = _vector(torque_previous)
+    if not (len(previous) == len(step) == len(hi)):
+        raise ValueError(
+            f"torque_rows: torque_previous ({len(previous)}) and torque_step "
+            f"({len(step)}) must have one entry per joint ({len(hi)})"
+        )
+    return _torque_rows(hi, previous, _vector(step), float(rate_fraction))
+
+
+@jit((VECTOR, VECTOR, VECTOR, types.float64))
+def _torque_rows(limit, previous, step, fraction):
+    """``torque_rows`` with rate rows, compiled (as ``_acceleration_bounds``)."""
+    n = limit.shape[0]
+    new_lo = np.empty(n)
+    new_hi = np.empty(n)
+    rate_binds_lo = np.empty(n, dtype=np.bool_)
+    rate_binds_hi = np.empty(n, dtype=np.bool_)
+    for j in range(n):
+        hi = limit[j]
+        lo = -hi
+        s = fraction * step[j]
+        rate_lo = previous[j] - s
+        rate_hi = previous[j] + s
+        # A last torque outside the limits (not one this layer gave) must
+        # not make the box empty: the limit side then wins.
+        new_lo[j] = min(max(lo, rate_lo), hi)
+        new_hi[j] = max(min(hi, rate_hi), lo)
+        rate_binds_lo[j] = rate_lo > lo
+        rate_binds_hi[j] = rate_hi < hi
+    return new_lo, new_hi, rate_binds_lo, rate_binds_hi
+
+
+@jit((VECTOR, VECTOR, VECTOR))
+def _within(x, lo, hi):
+    """``lo <= x <= hi`` in every entry."""
+    if lo.shape[0] != x.shape[0] or hi.shape[0] != x.shape[0]:
+        raise ValueError("constraints: a vector and its bounds differ in length")
+    for j in range(x.shape[0]):
+        if not (x[j] >= lo[j] and x[j] <= hi[j]):
+            return False
+    return True
 
 
 def constrained_acceleration(
@@ -471,14 +547,19 @@ def constrained_acceleration(
     lo, hi = bounds.lo, bounds.hi
     use_torque = bias is not None and torque_limit is not None
     zeros = np.zeros(n, dtype=bool)
-    inside = np.all(qdd_0 >= lo) and np.all(qdd_0 <= hi)
+    qdd_0 = _vector(qdd_0)
+    if len(qdd_0) != len(lo):
+        raise ValueError(
+            f"constrained_acceleration: qdd_0 has {len(qdd_0)} entries, "
+            f"the joints {len(lo)}"
+        )
+    inside = _within(qdd_0, lo, hi)
     if use_torque:
         tau_lo, tau_hi, rate_lo, rate_hi = torque_rows(
             torque_limit, torque_previous, torque_step, params.rate_fraction
         )
         if inside:
-            tau = A @ qdd_0 + bias
-            inside = bool(np.all((tau >= tau_lo) & (tau <= tau_hi)))
+            inside = _within(_vector(A @ qdd_0 + bias), tau_lo, tau_hi)
     if inside:
         return ConstraintResult(
             qdd_0.copy(), np.zeros(n, dtype=int), zeros, zeros, True, bounds

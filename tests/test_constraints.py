@@ -15,8 +15,10 @@ import pytest
 from robot_cases import robot_plant
 from scipy.optimize import minimize, nnls
 
+from singularity_osc.core.compiled import uncompiled
 from singularity_osc.core.constraints import (
     JointLimitParams,
+    _acceleration_bounds,
     box_qp,
     braking_speed_cap,
     constrained_acceleration,
@@ -253,6 +255,93 @@ def test_a_command_inside_the_bounds_passes_unchanged(panda_ready):
     np.testing.assert_array_equal(result.qdd, qdd_0)
     assert not result.active.any() and not result.position_active.any()
     assert result.feasible
+
+
+def numpy_acceleration_bounds(q, qd, q_lower, q_upper, v_limit, params):
+    """The bounds of the module doc in numpy, the oracle of the compiled
+    ``_acceleration_bounds``: (lo, hi, position_binding_lo,
+    position_binding_hi)."""
+    k = params.velocity_gain
+    v_safe = params.velocity_fraction * v_limit
+    hi_v, lo_v = k * (v_safe - qd), -k * (v_safe + qd)
+    a_b, t_b = params.braking_acceleration, params.braking_time
+    d_up = (q_upper - params.position_margin) - q
+    d_lo = q - (q_lower + params.position_margin)
+    cap_up = np.maximum(braking_speed_cap(d_up, a_b, t_b), -0.5 * v_safe)
+    cap_lo = np.maximum(braking_speed_cap(d_lo, a_b, t_b), -0.5 * v_safe)
+    hi_p, lo_p = k * (cap_up - qd), -k * (cap_lo + qd)
+    hi, lo = np.minimum(hi_v, hi_p), np.maximum(lo_v, lo_p)
+    mid = 0.5 * (lo + hi)
+    bad = lo > hi
+    return np.where(bad, mid, lo), np.where(bad, mid, hi), lo_p > lo_v, hi_p < hi_v
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_compiled_bounds_equal_numpy_bitwise(seed):
+    # Joints inside their range, near and past the stop points, fast and
+    # slow, and a range narrower than two margins (the midpoint guard).
+    info = panda()
+    rng = np.random.default_rng(seed)
+    span = info.q_upper - info.q_lower
+    q = info.q_lower + span * rng.uniform(-0.05, 1.05, 7)
+    q[seed % 7] = info.q_upper[seed % 7] - PARAMS.position_margin  # at a stop point
+    qd = rng.uniform(-1.2, 1.2, 7) * info.v_limit
+    params = PARAMS
+    q_lower, q_upper = info.q_lower, info.q_upper
+    if seed == 4:
+        q_lower, q_upper = q - 0.04, q + 0.04
+        params = dataclasses.replace(PARAMS, braking_time=0.01)
+    b = joint_acceleration_bounds(q, qd, q_lower, q_upper, info.v_limit, params)
+    got = (b.lo, b.hi, b.position_binding_lo, b.position_binding_hi)
+    for kernel in (
+        got,
+        _acceleration_bounds_python(q, qd, q_lower, q_upper, info.v_limit, params),
+    ):
+        for x, y in zip(
+            kernel,
+            numpy_acceleration_bounds(q, qd, q_lower, q_upper, info.v_limit, params),
+            strict=True,
+        ):
+            assert x.dtype == y.dtype
+            assert x.tobytes() == y.tobytes()
+    if seed == 4:
+        assert np.all(b.lo <= b.hi)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_compiled_torque_rows_equal_numpy_bitwise(seed):
+    # The numpy of the rows (the oracle), with last torques inside, at and
+    # outside the limits.
+    rng = np.random.default_rng(seed)
+    limit = rng.uniform(5.0, 90.0, 7)
+    previous = limit * rng.uniform(-1.3, 1.3, 7)
+    previous[seed] = limit[seed]
+    step = rng.uniform(0.1, 2.0, 7)
+    fraction = 0.9
+    rate_lo, rate_hi = previous - fraction * step, previous + fraction * step
+    oracle = (
+        np.minimum(np.maximum(-limit, rate_lo), limit),
+        np.maximum(np.minimum(limit, rate_hi), -limit),
+        rate_lo > -limit,
+        rate_hi < limit,
+    )
+    for x, y in zip(torque_rows(limit, previous, step, fraction), oracle, strict=True):
+        assert x.dtype == y.dtype and x.tobytes() == y.tobytes()
+
+
+def _acceleration_bounds_python(q, qd, q_lower, q_upper, v_limit, p):
+    return uncompiled(_acceleration_bounds)(
+        q,
+        qd,
+        q_lower,
+        q_upper,
+        v_limit,
+        p.velocity_gain,
+        p.velocity_fraction,
+        p.position_margin,
+        p.braking_acceleration,
+        p.braking_time,
+    )
 
 
 def test_velocity_bounds_are_the_first_order_approach_of_v_safe():

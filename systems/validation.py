@@ -7,6 +7,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, InputPort
 
 from singularity_osc.core.robot_quantities import RobotQuantities
+from singularity_osc.core.validation import all_finite
 
 
 def _system_name(port: InputPort) -> str:
@@ -21,9 +22,7 @@ def eval_finite(port: InputPort, context: Context) -> np.ndarray:
         ValueError: naming the system and the port, and the offending entries.
     """
     value = port.Eval(context)
-    # The sum is finite when every entry is (one reduction instead of two);
-    # only a non-finite sum, rarely an overflow, takes the exact check.
-    if not np.isfinite(value.sum()) and not np.isfinite(value).all():
+    if not all_finite(value):
         bad = np.flatnonzero(~np.isfinite(value))
         raise ValueError(
             f"{_system_name(port)}: input port '{port.get_name()}' has non-finite "

@@ -18,6 +18,7 @@ from singularity_osc.core.robot_quantities import (
     _cholesky_and_inverse,
     cholesky_and_inverse,
 )
+from singularity_osc.core.validation import _all_finite, all_finite
 from singularity_osc.models.user_cache import user_cache_dir
 
 PACKAGE_PARENT = str(Path(compiled.__file__).parents[2])
@@ -186,3 +187,21 @@ def test_disable_jit_runs_the_python():
     )
     out = run_python(code, dict(os.environ, NUMBA_DISABLE_JIT="1"))
     assert out == ["function", "3.0", "0.25"]
+
+
+def test_all_finite_against_numpy():
+    # The compiled loop for ports' float vectors, numpy for anything else:
+    # both agree with numpy's isfinite on every entry.
+    rng = np.random.default_rng(3)
+    cases = [rng.standard_normal(7), np.zeros(0), np.array([1e308, 1e308])]
+    for bad in (np.nan, np.inf, -np.inf):
+        for k in (0, 3, 6):
+            x = rng.standard_normal(7)
+            x[k] = bad
+            cases.append(x)
+    x = rng.standard_normal(14)
+    x[3] = np.nan
+    cases += [x[::2], x[1::2], x.reshape(2, 7), np.arange(5), [1.0, np.nan]]
+    for x in cases:
+        assert all_finite(x) == bool(np.all(np.isfinite(x))), x
+    assert compiled.uncompiled(_all_finite)(cases[3]) is False

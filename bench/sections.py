@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 from singularity_osc.bench.classifier import classifier_rows
+from singularity_osc.bench.dispatch import dispatch_rows
 from singularity_osc.bench.kinematics import kinematics_rows
 from singularity_osc.bench.sharing import sharing_rows
 
-SECTIONS = ("kinematics", "classifier", "sharing")
+SECTIONS = ("kinematics", "classifier", "sharing", "dispatch")
 
 SECTION_ROWS = {
     "kinematics": kinematics_rows,
     "classifier": classifier_rows,
     "sharing": sharing_rows,
+    "dispatch": dispatch_rows,
 }
 
 
@@ -27,6 +29,8 @@ def print_table(rows: list[dict]) -> None:
         notes = ""
         if "types" in r:
             notes = f"types {r['types']}"
+        if r["section"] == "dispatch":
+            notes = f"{r['per_system_us']:.1f} us per system"
         if r["section"] == "sharing" and r["case"] != "plant_only":
             notes = f"+{r['over_plant_only_us']:.0f} us over plant_only"
             if r["case"] != "shared_robot_model":

@@ -1,17 +1,20 @@
-"""``singularity-osc bench``: the controller's cost per control tick inside
-a running simulation (the default), and the per-call cost of the kinematic
-core, of the classifier, and of sharing ``RobotQuantities``.
+"""``singularity-osc bench``: the controller's cost per control tick inside a
+running simulation (the default), the per-call cost of the kinematic core,
+of the classifier and of sharing ``RobotQuantities``, and what a Python
+system costs a tick before it computes anything.
 
 Prints medians and 99th percentiles per robot (``bench/`` documents each
-method): ``controller``, per 1 ms tick of a closed loop held at a regular, a
-near-singular and a degenerate pose, the whole controller of each variant,
-the exclusive time of each system of the paper controller and the plant
-step (also p99.9, max and the fraction of ticks over 1 ms), with the ratio
-to ``plain``, the real-time factor of a tracking run per robot and of each
-shipped scenario (paper controller, no visualisation), and the targets;
-``kinematics``, ``classifier`` and ``sharing``, per call or per simulator
-step. ``--section all`` runs every section; with
-``--json`` its controller rows also carry ``"section": "controller"``.
+method): ``controller``, per 1 ms tick of a closed loop held at a regular,
+a near-singular and a degenerate pose, the whole controller of each
+variant, the exclusive time of each system of the paper controller and the
+plant step (also p99.9, max and the fraction of ticks over 1 ms), with the
+ratio to ``plain``, the real-time factor of a tracking run per robot and of
+each shipped scenario (paper controller, no visualisation), and the
+targets; ``kinematics``, ``classifier`` and ``sharing``, per call or per
+simulator step; ``dispatch``, per tick of chains of 0 to 8 trivial Python
+systems shaped like the controller's, and the cost per system. ``--section
+all`` runs every section; with ``--json`` its controller rows also carry
+``"section": "controller"``.
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ from singularity_osc.cli.common import parse_integer, parse_seconds
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "bench",
-        help="time the controller, the kinematic core, the classifier and sharing",
+        help="time the controller, the kinematic core, the classifier, sharing "
+        "and system dispatch",
         description=__doc__.split("\n\n", 1)[1],
     )
     p.add_argument(
@@ -41,7 +45,7 @@ def add_parser(subparsers) -> None:
         default="3000",
         metavar="N",
         help="calls (or simulator steps) per measurement of the kinematics, "
-        "classifier and sharing sections (default 3000)",
+        "classifier, sharing and dispatch sections (default 3000)",
     )
     p.add_argument(
         "--ticks",

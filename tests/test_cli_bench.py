@@ -34,7 +34,7 @@ def section_rows(section):
     return rows
 
 
-@pytest.mark.parametrize("section", ["kinematics", "classifier", "sharing"])
+@pytest.mark.parametrize("section", ["kinematics", "classifier", "sharing", "dispatch"])
 def test_section_rows_are_well_formed(section):
     rows = section_rows(section)
     for r in rows:
@@ -78,6 +78,19 @@ def test_sharing_rows_name_the_three_designs():
         assert cases["shared_robot_model"]["quantities_per_step"] == 1
         assert cases["private_quantities"]["quantities_per_step"] == 3
         assert cases["shared_robot_model"]["ratio_to_shared"] == 1.0
+
+
+def test_dispatch_rows_are_the_chains_and_their_slope():
+    rows = section_rows("dispatch")
+    for robot in robot_names():
+        mine = {r["systems"]: r for r in rows if r["robot"] == robot}
+        assert sorted(mine) == [0, 1, 2, 4, 8]
+        n = len(get_robot_spec(robot).nominal_q)
+        for k, r in mine.items():
+            assert r["case"] == f"chain_of_{k}" and r["joints"] == n
+        # The slope is the one the rows' own medians give.
+        slope = (mine[8]["median_us"] - mine[0]["median_us"]) / 8
+        assert all(r["per_system_us"] == pytest.approx(slope) for r in mine.values())
 
 
 def test_text_table(capsys):

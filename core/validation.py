@@ -21,10 +21,10 @@ def _all_finite(x) -> bool:
 
 def all_finite(x: np.ndarray) -> bool:
     """Whether every entry of ``x`` is finite: a compiled loop for the 1-D
-    arrays that ports give (every input port of every system is checked every
-    tick: 0.3 us a call against 2.3 for numpy's ``isfinite(x.sum())``,
+    float arrays that ports give (every input port of every system is checked
+    every tick: 0.5 us a call against 2.3 for numpy's ``isfinite(x.sum())``,
     measured), numpy for anything else."""
-    if type(x) is np.ndarray and x.ndim == 1:
+    if type(x) is np.ndarray and x.ndim == 1 and x.dtype.kind == "f":
         return _all_finite(x)
     return bool(np.all(np.isfinite(x)))
 

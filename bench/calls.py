@@ -6,6 +6,8 @@ import time
 
 import numpy as np
 
+from singularity_osc.core.conventions import CONTROL_PERIOD
+
 WARM_UP = 200  # untimed calls before each measurement
 
 
@@ -16,6 +18,25 @@ def time_calls(fn, args_list) -> np.ndarray:
     for i, args in enumerate(args_list):
         t0 = clock()
         fn(*args)
+        out[i] = clock() - t0
+    return out * 1e-3
+
+
+def time_steps(simulator, steps: int) -> np.ndarray:
+    """Wall time [us] of each of ``steps`` 1 ms ``AdvanceTo`` calls of a
+    new ``simulator`` (initialized here), after ``min(WARM_UP, steps)``
+    untimed ones."""
+    simulator.Initialize()
+    clock = time.perf_counter_ns
+    out = np.empty(steps)
+    k = 0
+    for _ in range(min(WARM_UP, steps)):
+        k += 1
+        simulator.AdvanceTo(k * CONTROL_PERIOD)
+    for i in range(steps):
+        k += 1
+        t0 = clock()
+        simulator.AdvanceTo(k * CONTROL_PERIOD)
         out[i] = clock() - t0
     return out * 1e-3
 

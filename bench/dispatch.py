@@ -14,15 +14,13 @@ systems can go, whatever its numerics.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import ConstantVectorSource
 
-from singularity_osc.bench.calls import WARM_UP, row
+from singularity_osc.bench.calls import row, time_steps
 from singularity_osc.core.conventions import CONTROL_PERIOD
 from singularity_osc.models import get_robot_spec
 
@@ -90,20 +88,7 @@ def _chain(n: int, length: int):
 
 def _time_ticks(n: int, length: int, ticks: int) -> np.ndarray:
     """Wall time [us] of each 1 ms ``AdvanceTo`` of the chain's Simulator."""
-    simulator = Simulator(_chain(n, length))
-    simulator.Initialize()
-    clock = time.perf_counter_ns
-    out = np.empty(ticks)
-    k = 0
-    for _ in range(min(WARM_UP, ticks)):
-        k += 1
-        simulator.AdvanceTo(k * CONTROL_PERIOD)
-    for i in range(ticks):
-        k += 1
-        t0 = clock()
-        simulator.AdvanceTo(k * CONTROL_PERIOD)
-        out[i] = clock() - t0
-    return out * 1e-3
+    return time_steps(Simulator(_chain(n, length)), ticks)
 
 
 def dispatch_rows(robot: str, calls: int) -> list[dict]:

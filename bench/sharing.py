@@ -7,8 +7,6 @@ case is a controller of ``MakeClosedLoop``."""
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
@@ -16,7 +14,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import ConstantValueSource
 
-from singularity_osc.bench.calls import WARM_UP, row
+from singularity_osc.bench.calls import row, time_steps
 from singularity_osc.core.conventions import CONTROL_PERIOD
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.diagrams.closed_loop import MakeClosedLoop
@@ -132,20 +130,7 @@ def _time_steps(robot: str, case: str, steps: int) -> np.ndarray:
         Scenario(name=f"{robot}_sharing", robot=robot, q0=q0),
         controller=_sharing_controller(robot, case),
     )
-    simulator = Simulator(loop.diagram)
-    simulator.Initialize()
-    clock = time.perf_counter_ns
-    out = np.empty(steps)
-    k = 0
-    for _ in range(min(WARM_UP, steps)):
-        k += 1
-        simulator.AdvanceTo(k * CONTROL_PERIOD)
-    for i in range(steps):
-        k += 1
-        t0 = clock()
-        simulator.AdvanceTo(k * CONTROL_PERIOD)
-        out[i] = clock() - t0
-    return out * 1e-3
+    return time_steps(Simulator(loop.diagram), steps)
 
 
 def sharing_rows(robot: str, calls: int) -> list[dict]:

@@ -150,6 +150,13 @@ COLUMNS: tuple[Column, ...] = (
         ".3f",
     ),
     Column(
+        "law_step_p999_Nm_per_tick",
+        "p99.9 law step [N m/tick]",
+        "N m/tick",
+        _scaled("law_step_p999_max", 1.0),
+        ".3f",
+    ),
+    Column(
         "rate_limited_ticks",
         "rate-limited ticks [ticks]",
         "ticks",

@@ -89,6 +89,8 @@ SUMMARY_KEYS = (
     "rate_limited_ticks",
     "rate_bound_ticks",
     "law_over_limit_ticks",
+    "law_step_p999",
+    "law_step_p999_max",
     "peak_velocity_ratio",
     "max_velocity_ratio",
     "velocity_limit_ticks",
@@ -220,6 +222,23 @@ def steps_over_rate(
     return steps, finite, finite & (steps > np.asarray(rate_step) + tolerance)
 
 
+def step_percentile_and_peak(
+    steps: np.ndarray, finite: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint, the ``COMMAND_STEP_PERCENTILE`` percentile (numpy's linear
+    interpolation) and the max of the finite per-tick changes ``steps``
+    (``steps_over_rate``); 0 for a joint with none."""
+    n = steps.shape[1]
+    p999 = np.zeros(n)
+    peak = np.zeros(n)
+    for j in range(n):
+        x = steps[finite[:, j], j]
+        if x.size:
+            p999[j] = np.percentile(x, COMMAND_STEP_PERCENTILE)
+            peak[j] = np.max(x)
+    return p999, peak
+
+
 def command_steps(
     t, tau_cmd, rate_step, inside, types, clipped, *, tolerance=RATE_LIMIT_TOLERANCE
 ) -> dict:
@@ -234,13 +253,7 @@ def command_steps(
     event ""."""
     n = tau_cmd.shape[1]
     steps, finite, over = steps_over_rate(tau_cmd, rate_step, tolerance)
-    p999 = np.zeros(n)
-    peak = np.zeros(n)
-    for j in range(n):
-        x = steps[finite[:, j], j]
-        if x.size:
-            p999[j] = np.percentile(x, COMMAND_STEP_PERCENTILE)
-            peak[j] = np.max(x)
+    p999, peak = step_percentile_and_peak(steps, finite)
     masked = np.where(finite, steps, -1.0)
     out = {
         "command_step_ticks_over_limit": [int(c) for c in over.sum(axis=0)],
@@ -351,6 +364,10 @@ def summarize_log(
       ticks where the torque law's own command (``osc_torque``, before the
       constraint layer) changed by more than the rate limit on some joint:
       how rough the law is, which the rate rows hide from the command;
+      ``law_step_p999`` per joint the 99.9th percentile of the law's own
+      per-tick change (as ``command_step_p999``), ``law_step_p999_max`` the
+      largest: beside ``command_step_p999_max`` it tells the law's roughness
+      from what the constraint layer adds;
     - ``max_torque_excess``: max over ticks and joints of ``|tau| - limit``
       (applied); ``torque_limit_violation``: above
       ``TORQUE_LIMIT_TOLERANCE``; ``ticks_at_torque_limit_fraction``: ticks
@@ -435,6 +452,10 @@ def summarize_log(
     ns_inside = _over(e_ns, inside)
     ns_exit = _over(e_ns, exiting)
     ratio = peak_v / robot.v_limit
+    law_steps, law_finite, law_over = steps_over_rate(
+        log["osc_torque"], robot.torque_rate_limit * dt
+    )
+    law_p999 = step_percentile_and_peak(law_steps, law_finite)[0]
     return {
         "any_nan": bool(
             not all(np.all(np.isfinite(log[k])) for k in ("q", "v", "torque"))
@@ -454,12 +475,9 @@ def summarize_log(
         "rate_bound_ticks": int(
             np.count_nonzero(np.any(log["rate_limit_active"] > 0.5, axis=1))
         ),
-        "law_over_limit_ticks": int(
-            np.any(
-                steps_over_rate(log["osc_torque"], robot.torque_rate_limit * dt)[2],
-                axis=1,
-            ).sum()
-        ),
+        "law_over_limit_ticks": int(np.any(law_over, axis=1).sum()),
+        "law_step_p999": law_p999.tolist(),
+        "law_step_p999_max": float(np.max(law_p999)) if n else 0.0,
         "rate_limited_ticks_per_joint": [
             int(c) for c in np.count_nonzero(rate_limited, axis=0)
         ],

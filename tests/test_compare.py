@@ -28,6 +28,7 @@ def make_summary(scenario="puma_multi", controller="paper", **changes) -> dict:
         "rate_limited_ticks": 3,
         "rate_bound_ticks": 11,
         "law_over_limit_ticks": 5,
+        "law_step_p999_max": 0.375,
         "max_velocity_ratio": 1.0 / 1.51,
         "ticks_at_torque_limit_fraction": 0.125,
         "activation_zone_ticks": 120,
@@ -112,6 +113,7 @@ def test_values_are_read_from_the_summary():
     assert row["command_over_limit_ticks"] == 7
     assert row["max_command_step_Nm_per_tick"] == 19.75
     assert row["command_step_p999_Nm_per_tick"] == 0.625
+    assert row["law_step_p999_Nm_per_tick"] == 0.375
     assert row["rate_limited_ticks"] == 3
     assert row["peak_joint_velocity_to_limit"] == pytest.approx(1.0 / 1.51)
     assert row["ticks_at_torque_limit_percent"] == 12.5
@@ -173,6 +175,7 @@ def test_markdown_formatting():
     assert cells["command_over_limit_ticks"] == "7"
     assert cells["max_command_step_Nm_per_tick"] == "19.750"
     assert cells["command_step_p999_Nm_per_tick"] == "0.625"
+    assert cells["law_step_p999_Nm_per_tick"] == "0.375"
     assert cells["nonsingular_error_rms_inside_mm"] == "0.50"
     assert cells["settle_time_s"] == "2.250"
     assert cells["position_error_rms_mm"] == "12.35"
@@ -291,6 +294,7 @@ def test_compare_end_to_end(capsys, tmp_path):
         assert r["peak_abs_torque_Nm"] == max(summary["peak_abs_torque"])
         assert r["max_command_step_Nm_per_tick"] == summary["max_command_step"]
         assert r["command_step_p999_Nm_per_tick"] == max(summary["command_step_p999"])
+        assert r["law_step_p999_Nm_per_tick"] == max(summary["law_step_p999"])
         assert r["command_over_limit_ticks"] == summary["command_over_limit_ticks"]
         assert r["rate_limited_ticks"] == summary["rate_limited_ticks"]
         peaks, limits = summary["peak_abs_joint_velocity"], summary["velocity_limit"]

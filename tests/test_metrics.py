@@ -132,6 +132,24 @@ def test_p999_of_rare_and_of_frequent_large_steps():
     assert s["command_step_ticks_over_limit"] == [5, 20]
 
 
+def test_p999_of_the_laws_own_steps_apart_from_the_commands():
+    # The law (osc_torque, before the constraint layer) steps 10 N m at 20
+    # of 10000 ticks on joint 2 (0.2 %: its p99.9 is 10), while the command
+    # the layer makes of it changes 0.1 N m per tick: the law's p99.9 is
+    # its own, not the command's.
+    steps = np.full(10000, 0.1)
+    rough = steps.copy()
+    rough[np.arange(20) * 500] = 10.0
+    cmd = np.column_stack([alternating(steps), alternating(steps)])
+    law = np.column_stack([alternating(steps), alternating(rough)])
+    s = summarize(make_log(10001, torque_command=cmd, osc_torque=law))
+    assert s["law_step_p999"] == pytest.approx([0.1, 10.0], abs=1e-9)
+    assert s["law_step_p999_max"] == pytest.approx(10.0, abs=1e-9)
+    assert s["command_step_p999_max"] == pytest.approx(0.1, abs=1e-9)
+    quiet = summarize(make_log(1))
+    assert quiet["law_step_p999"] == [0.0, 0.0] and quiet["law_step_p999_max"] == 0.0
+
+
 def test_the_largest_command_step_names_its_event():
     cmd = np.zeros((20, 2))
     cmd[10:, 1] = 4.0  # at the entry, tick 9 -> 10

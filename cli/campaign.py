@@ -315,6 +315,7 @@ def _controller_rows(c: dict) -> list[tuple[str, str]]:
         ),
         ("median command step", _fmt(c["median_command_step"], " N m/tick")),
         ("mean p99.9 command step", _fmt(c["mean_command_step_p999"], " N m/tick")),
+        ("mean p99.9 law step", _fmt(c["mean_law_step_p999"], " N m/tick")),
         (
             "largest command step at entry/exit/types/clip/other",
             "/".join(f"{count}" for count in c["max_command_step_events"].values()),

@@ -339,6 +339,7 @@ def hand_trial(index, controller="paper", **overrides):
         "max_torque_step": 1.0,
         "max_command_step": 0.5,
         "command_step_p999_max": 0.25,
+        "law_step_p999_max": 0.5,
         "max_command_step_event": "",
         "final_position_error": 0.001,
         "final_orientation_error": 0.01,
@@ -349,6 +350,19 @@ def hand_trial(index, controller="paper", **overrides):
     }
     trial.update(overrides)
     return trial
+
+
+def test_the_laws_p999_of_runs_journaled_before_it_was_measured_is_left_out():
+    # A journal of an older version has no law_step_p999_max: its runs
+    # count for nothing in the mean, and with none at all the mean is None.
+    old = hand_trial(0)
+    del old["law_step_p999_max"]
+    new = hand_trial(1, law_step_p999_max=0.125)
+    mixed = dut.aggregate("panda", [old, new])["by_controller"]["paper"]
+    assert mixed["mean_law_step_p999"] == 0.125
+    assert mixed["mean_command_step_p999"] == 0.25  # both runs
+    only_old = dut.aggregate("panda", [old])["by_controller"]["paper"]
+    assert only_old["mean_law_step_p999"] is None
 
 
 def test_aggregate_of_hand_made_trials():
@@ -423,6 +437,7 @@ def test_aggregate_of_hand_made_trials():
     assert c["worst_command_step"] == 20.0 and c["worst_command_step_trial"] == 1
     assert c["median_command_step"] == 1.25  # of 0.5, 20, 1.5, 1.0 (NaN left out)
     assert c["mean_command_step_p999"] == 0.375  # (3 x 0.25 + 0.75) / 4, None out
+    assert c["mean_law_step_p999"] == 0.5
     assert c["worst_torque_step"] == 50.0 and c["worst_torque_step_trial"] == 1
     assert c["max_command_step_events"]["entry"] == 1
     assert c["max_command_step_events"][""] == 4

@@ -41,6 +41,7 @@ CONTROLLER_SUMMARY_KEYS = (
     "worst_command_step",
     "median_command_step",
     "mean_command_step_p999",
+    "mean_law_step_p999",
     "mean_settle_time",
     "worst_torque_step",
     "worst_final_error_reachable",
@@ -124,7 +125,10 @@ def aggregate_runs(trials: Sequence[dict]) -> dict:
       change of the command, before the rate limiter);
       ``mean_command_step_p999`` [N m]: the mean over runs of
       ``command_step_p999_max`` (a run's largest per-joint 99.9th percentile
-      of it);
+      of it); ``mean_law_step_p999`` [N m]: the same of the law's own torque
+      before the constraint layer (``law_step_p999_max``), over the runs
+      that have it (a journal written before it was measured has none:
+      None);
     - ``worst_torque_step`` [N m]: max over runs, ticks and joints of
       ``|tau(k+1) - tau(k)|`` of the applied torque (after the limiter);
     - ``worst_final_error_reachable`` [m] and
@@ -178,6 +182,7 @@ def aggregate_runs(trials: Sequence[dict]) -> dict:
         "worst_command_step_trial": _argworst(trials, "max_command_step"),
         "median_command_step": _median([t["max_command_step"] for t in trials]),
         "mean_command_step_p999": _mean([t["command_step_p999_max"] for t in trials]),
+        "mean_law_step_p999": _mean([t.get("law_step_p999_max") for t in trials]),
         "max_command_step_events": {
             event: sum(t["max_command_step_event"] == event for t in trials)
             for event in STEP_EVENTS

@@ -57,6 +57,7 @@ _METRICS = (
     "max_command_step_time",
     "max_command_step_event",
     "command_step_p999_max",
+    "law_step_p999_max",
     "rate_limited_ticks",
     "rate_bound_ticks",
     "law_over_limit_ticks",

@@ -21,17 +21,20 @@ A worker that dies costs only the run it was doing: it is run again on a
 fresh worker (--retries times locally; Dask's allowed-failures on a
 cluster), then recorded as lost with the reason. With --out (or --journal),
 every finished run is written to a journal (FILE.trials.jsonl next to
---out) as it finishes; Ctrl-C stops the workers, keeps the journal and prints
-the command that resumes the campaign (--resume: only the missing runs
+--out) as it finishes; Ctrl-C (or SIGTERM: kill, a batch scheduler's time
+limit) stops the workers, keeps the journal and prints the command that
+resumes the campaign (--resume: only the missing runs
 run, and the figures are those of an uninterrupted campaign; a journal of
 other controllers is refused).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shlex
+import signal
 import sys
 from pathlib import Path
 
@@ -51,6 +54,7 @@ DEFAULT_DASK_TIMEOUT = 10.0  # [s]
 DEFAULT_RETRIES = 2  # the runners' DEFAULT_RETRIES (not imported: pydrake)
 JOURNAL_SUFFIX = ".trials.jsonl"
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports Ctrl-C
+EXIT_TERMINATED = 128 + signal.SIGTERM  # 143
 
 
 def add_parser(subparsers) -> None:
@@ -180,32 +184,35 @@ def run(args) -> int:
     from singularity_osc.analysis import campaign
     from singularity_osc.analysis.outputs import json_ready, write_json
 
-    try:
-        summary, results = campaign.run_campaign(
-            robot,
-            trials,
-            seed=seed,
-            duration=duration,
-            variants=variants,
-            workers=workers,
-            dask_scheduler=args.dask_scheduler,
-            dask_timeout=timeout,
-            progress=not args.no_progress,
-            retries=retries,
-            journal=journal,
-            resume=args.resume,
-            report=_report,
-        )
-    except campaign.CampaignInterrupted as e:
-        _print_interrupted(e, args, journal)
-        return EXIT_INTERRUPTED
-    except campaign.JournalExists as e:
-        raise CliError(
-            f"the journal {e.path} exists ({e.done} of {e.runs} runs done); "
-            "add --resume to continue it, or delete it to start over"
-        ) from None
-    except (campaign.CampaignError, campaign.JournalError, ValueError) as e:
-        raise CliError(str(e)) from None
+    # The journal is flushed run by run, so a kill loses only unfinished runs;
+    # SIGTERM is caught so that it also prints how to resume.
+    with _sigterm_as_interrupt() as terminated:
+        try:
+            summary, results = campaign.run_campaign(
+                robot,
+                trials,
+                seed=seed,
+                duration=duration,
+                variants=variants,
+                workers=workers,
+                dask_scheduler=args.dask_scheduler,
+                dask_timeout=timeout,
+                progress=not args.no_progress,
+                retries=retries,
+                journal=journal,
+                resume=args.resume,
+                report=_report,
+            )
+        except campaign.CampaignInterrupted as e:
+            _print_interrupted(e, args, journal)
+            return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+        except campaign.JournalExists as e:
+            raise CliError(
+                f"the journal {e.path} exists ({e.done} of {e.runs} runs done); "
+                "add --resume to continue it, or delete it to start over"
+            ) from None
+        except (campaign.CampaignError, campaign.JournalError, ValueError) as e:
+            raise CliError(str(e)) from None
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         write_json(args.out, {"summary": summary, "trials": results}, indent=1)
@@ -214,6 +221,32 @@ def run(args) -> int:
     else:
         _print_table(summary)
     return 0
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM (``kill``, a batch scheduler's time limit) stops the campaign
+    as Ctrl-C does: workers stopped, journal kept, the resume command
+    printed. Yields a list that holds the signal once one arrived; a second
+    SIGTERM while the workers stop is ignored, so that the stop completes.
+    Outside the main thread (no signal handlers there) nothing changes."""
+    received: list[int] = []
+
+    def handler(signum, frame):
+        if received:
+            return
+        received.append(signum)
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread
+        yield received
+        return
+    try:
+        yield received
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def journal_path(args) -> Path | None:

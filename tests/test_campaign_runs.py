@@ -380,6 +380,41 @@ def test_interrupted_campaign_resumes_to_the_uninterrupted_summary(tmp_path):
     )
 
 
+def test_sigterm_stops_the_command_as_ctrl_c_does(tmp_path):
+    """``kill`` (or a batch scheduler's time limit) of a running
+    ``singularity-osc campaign``: its workers stop, the journal is kept and
+    the resume command printed; exit code 143 (128 + SIGTERM)."""
+    psutil = pytest.importorskip("psutil")
+    trials = 24
+    out = tmp_path / "c.json"
+    journal = tmp_path / "c.json.trials.jsonl"
+    argv = [
+        *f"campaign --robot {ROBOT} --trials {trials} --seed 4".split(),
+        *"--duration 0.3 --controllers paper --workers 2".split(),
+        *f"--out {out} --json".split(),
+    ]
+    process = subprocess.Popen(
+        [*CLI, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    wait_for_lines(journal, 1 + 2, process)
+    workers = psutil.Process(process.pid).children(recursive=True)
+    assert workers
+    process.send_signal(signal.SIGTERM)
+    stdout, stderr = process.communicate(timeout=60)
+    assert process.returncode == 143, stderr
+    assert stdout == "" and not out.exists()
+    done = len(journal_lines(journal)) - 1
+    assert 2 <= done < trials
+    first, command = stderr.strip().splitlines()
+    assert first == (
+        f"singularity-osc campaign: interrupted; {done} of {trials} runs done, "
+        f"kept in {journal}; resume with:"
+    )
+    assert shlex.split(command) == ["singularity-osc", *argv, "--resume"]
+    _, alive = psutil.wait_procs(workers, timeout=10)
+    assert alive == []
+
+
 def test_worker_killed_under_the_command_loses_nothing(tmp_path):
     """The issue's case: ``kill -9`` of one worker process of a running
     ``singularity-osc campaign`` (found among its children)."""

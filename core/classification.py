@@ -489,6 +489,42 @@ def _classify_singular(
     return _finished(aligned, H, sigma, Lambda_inv, lambda_dir, mask, params, eig, zero)
 
 
+def soft_ranks(values: Sequence[float], band: float) -> np.ndarray:
+    """Each value's rank (0 for the smallest), made continuous: ``rho_k =
+    sum_{j != k} clip(1/2 + (x_k - x_j) / (2 band), 0, 1)``. With every gap
+    at least ``band`` it is the integer rank; two values closer than that
+    share two ranks linearly (1/2 each where they are equal), so the ranks
+    move continuously as the values cross. The ranks sum to ``m (m - 1) /
+    2``, as integer ranks do."""
+    x = np.asarray(values, dtype=float)
+    pair = np.clip(0.5 + (x[:, None] - x[None, :]) / (2.0 * band), 0.0, 1.0)
+    return pair.sum(axis=1) - 0.5  # the diagonal's 1/2 is not a pair
+
+
+def match_cluster_eigenvalues(
+    found: Sequence[_Found],
+    cluster_eigs: Sequence[float],
+    Lambda_inv: np.ndarray,
+    band: float,
+) -> None:
+    """Sets each direction's ``eig`` (the lambda its strategy weight and eq.
+    17 read): the cluster's eigenvalues, ascending, go to its directions in
+    the order of their inverse inertia ``u^T Lambda^-1 u``, by
+    ``soft_ranks`` (``ClassifierParams.inertia_band``: ``band`` is that
+    times ``lambda_min``), interpolated linearly between ranks; a direction
+    alone in its cluster gets the cluster's eigenvalue. A zero cluster can
+    give more directions than eigenvalues: the extra ranks take the largest.
+    """
+    eigs = sorted(float(e) for e in cluster_eigs)
+    if len(found) == 1:
+        found[0].eig = eigs[0]
+        return
+    ranks = soft_ranks([f.u @ Lambda_inv @ f.u for f in found], band)
+    by_rank = [eigs[min(r, len(eigs) - 1)] for r in range(len(found))]
+    for f, rho in zip(found, ranks, strict=True):
+        f.eig = float(np.interp(rho, np.arange(len(found)), by_rank))
+
+
 def _aligned_directions(
     clusters: list[tuple[list[int], bool]],
     J: np.ndarray,
@@ -525,12 +561,12 @@ def _aligned_directions(
             # kernel columns (core.degenerate explains why not the paired
             # form of eq. 8).
             new = _classify_cluster(H, U[:, cluster], V[:, cluster], params, hints)
-        # The cluster's eigenvalues, ascending, go to its directions in the
-        # order of their inverse inertia u^T Lambda^-1 u.
-        cluster_eigs = sorted(eigenvalue_of_index(eig, i) for i in cluster)
-        order = sorted(range(len(new)), key=lambda k: new[k].u @ Lambda_inv @ new[k].u)
-        for rank, k in enumerate(order):
-            new[k].eig = cluster_eigs[min(rank, len(cluster_eigs) - 1)]
+        match_cluster_eigenvalues(
+            new,
+            [eigenvalue_of_index(eig, i) for i in cluster],
+            Lambda_inv,
+            params.inertia_band * params.lambda_min,
+        )
         found += new
     aligned = []
     for f, prev, slot in _assign_slots(found, previous):

@@ -65,6 +65,16 @@ class ClassifierParams:
             more; two are searched in closed form).
         warm_start_overlap: warm-start a search from last tick's direction
             when the current basis holds it to at least this norm.
+        inertia_band: [x lambda_min] a cluster's eigenvalues go to its
+            directions in the order of their inverse inertia ``u^T
+            Lambda^-1 u``; where two of these are closer than ``inertia_band
+            * lambda_min`` the two directions share the two eigenvalues (and
+            strategy weights) linearly instead of swapping them on the tick
+            the inverse inertias cross (``core.classification``). Measured:
+            UR5 campaign seed 0, trial 313, a two-direction cluster whose
+            inverse inertias differ by less than 0.002 (lambda_min 0.02) and
+            cross at about 1e-4 per tick: the swap of weights 0.25 and 0.98
+            stepped the law's torque by 69.7 N m in one tick.
     """
 
     lambda_min: float = 0.01
@@ -81,6 +91,7 @@ class ClassifierParams:
     continuation: bool = True
     search: SearchOptions = dataclasses.field(default_factory=SearchOptions)
     warm_start_overlap: float = 0.99
+    inertia_band: float = 0.25
 
     def __post_init__(self):
         for name in (
@@ -91,6 +102,7 @@ class ClassifierParams:
             "wide_degeneracy_gap",
             "zero_tolerance",
             "wide_zero_tolerance",
+            "inertia_band",
         ):
             require_positive("ClassifierParams", name, getattr(self, name))
         if not 0 < self.type_blend_band < 1:

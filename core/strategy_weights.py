@@ -120,7 +120,15 @@ def rank_weights(
 
 
 def weight_of(weights: np.ndarray, eigenvalues: np.ndarray, lam: float) -> float:
-    """The weight of the direction whose eigenvalue is ``lam``: that of the
-    rank with the nearest eigenvalue (0 outside the singular set)."""
-    w = float(weights[int(np.argmin(np.abs(eigenvalues - lam)))])
-    return 0.0 if np.isnan(w) else w
+    """The weight of the direction whose eigenvalue is ``lam``: at a rank's
+    eigenvalue, that rank's weight (0 outside the singular set, NaN);
+    between two ranks' eigenvalues (a degenerate cluster's direction,
+    ``core.classification``), the two weights interpolated linearly in
+    lambda, so that the weight is continuous in ``lam``; beyond the first
+    or last eigenvalue, the nearest rank's."""
+    w = np.nan_to_num(np.asarray(weights, dtype=float), nan=0.0)
+    eig = np.asarray(eigenvalues, dtype=float)
+    k = int(np.argmin(np.abs(eig - lam)))
+    if eig[k] == lam:
+        return float(w[k])
+    return float(np.interp(lam, eig, w))

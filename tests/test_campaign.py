@@ -12,6 +12,7 @@ import pytest
 from singularity_osc import cli
 from singularity_osc.analysis import campaign as dut
 from singularity_osc.analysis.campaign import sampling, sign_flips
+from singularity_osc.analysis.campaign.trial import simulate_trial
 from singularity_osc.core.osc import VARIANTS
 from singularity_osc.core.robot_quantities import compute_robot_quantities
 from singularity_osc.models import get_robot_spec, robot_names
@@ -260,6 +261,19 @@ def test_panda_trial_75_of_seed_0_keeps_the_type2_memory_near_sigma_zero():
     assert trial["goal_reachable"] and trial["start_singular"]
     assert trial["goal_reached"], trial["final_position_error"]
     assert trial["command_over_limit_ticks"] == trial["law_over_limit_ticks"] == 0
+
+
+def test_ur5_trial_313_of_seed_0_has_no_weight_swap_in_its_degenerate_cluster():
+    """Two Type 1 directions of a degenerate cluster whose inverse inertias
+    cross at t = 0.429 s: with the cluster's eigenvalues handed out by their
+    order, their strategy weights (0.25 and 0.98) swapped on that tick and
+    the law's torque stepped by 69.7 N m on joint 2
+    (``ClassifierParams.inertia_band``; measured now: 4.7 N m at most)."""
+    run = simulate_trial("ur5", 0, 313, 4.0, "paper")
+    assert run.error is None
+    law = np.asarray(run.log["osc_torque"])
+    steps = np.abs(np.diff(law, axis=0)).max(axis=1)
+    assert steps.max() < 10.0, (steps.max(), run.log["time"][steps.argmax() + 1])
 
 
 @pytest.mark.xfail(

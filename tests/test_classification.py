@@ -18,7 +18,15 @@ import pytest
 from robot_cases import robot_plant
 
 from singularity_osc.core import kinematics
-from singularity_osc.core.classification import TYPE1, TYPE2, ClassifierParams, classify
+from singularity_osc.core.classification import (
+    TYPE1,
+    TYPE2,
+    ClassifierParams,
+    _Found,
+    classify,
+    match_cluster_eigenvalues,
+    soft_ranks,
+)
 from singularity_osc.core.classification_blend import corner_params
 from singularity_osc.core.degenerate import SearchOptions
 from singularity_osc.core.robot_quantities import compute_robot_quantities
@@ -686,11 +694,20 @@ def test_near_the_double_zero_the_search_unmixes_the_svd():
     assert abs(by_kind[TYPE2].d_s) < 1e-3 * PUMA.d_min
     # Inside a degenerate cluster the eigenvalues go to the directions in
     # the order of u^T Lambda^-1 u: the smaller to the one with less inverse
-    # inertia along u.
+    # inertia along u (with the inertia band shrunk to nothing) ...
     eig = eigenvalues(rq)[:2]
-    a, b = sorted(searched.directions, key=lambda d: d.u @ rq.Lambda_inv @ d.u)
+    sharp = run(rq, dataclasses.replace(PUMA, inertia_band=1e-9))
+    a, b = sorted(sharp.directions, key=lambda d: d.u @ rq.Lambda_inv @ d.u)
     assert a.lam == pytest.approx(eig[0], abs=1e-12)
     assert b.lam == pytest.approx(eig[1], abs=1e-12)
+    # ... and here, where the two inverse inertias are closer than
+    # inertia_band * lambda_min, the two share them by their soft ranks.
+    x = sorted(d.u @ rq.Lambda_inv @ d.u for d in searched.directions)
+    assert x[1] - x[0] < PUMA.inertia_band * PUMA.lambda_min
+    rho = 0.5 - (x[1] - x[0]) / (2 * PUMA.inertia_band * PUMA.lambda_min)
+    a, b = sorted(searched.directions, key=lambda d: d.u @ rq.Lambda_inv @ d.u)
+    assert a.lam == pytest.approx(eig[0] + rho * (eig[1] - eig[0]), abs=1e-15)
+    assert b.lam == pytest.approx(eig[1] - rho * (eig[1] - eig[0]), abs=1e-15)
 
 
 @pytest.mark.parametrize(
@@ -926,3 +943,67 @@ def test_a_two_direction_cluster_verdict_does_not_depend_on_its_signs(signs):
     assert sorted(d.kind for d in c.directions) == [TYPE1, TYPE2]
     (t2,) = [d for d in c.directions if d.kind == TYPE2]
     assert t2.degenerate
+
+
+# --- a cluster's eigenvalues: soft ranks by inverse inertia --------------------
+
+
+def test_soft_ranks_are_the_ranks_where_the_values_are_a_band_apart():
+    x = np.array([0.3, 0.1, 0.5, 0.2])
+    assert soft_ranks(x, 0.1).tolist() == [2.0, 0.0, 3.0, 1.0]
+    # Permuting the values permutes their ranks.
+    order = np.array([2, 0, 3, 1])
+    assert soft_ranks(x[order], 0.1).tolist() == [3.0, 2.0, 1.0, 0.0]
+    # Equal values share their two ranks.
+    assert soft_ranks([0.2, 0.2, 0.9], 0.1).tolist() == [0.5, 0.5, 2.0]
+
+
+def test_soft_ranks_move_continuously_as_two_values_cross():
+    band = 0.01
+    sweep = np.linspace(-0.03, 0.03, 6001)
+    ranks = np.array([soft_ranks([0.1 + dx, 0.1, 0.5], band) for dx in sweep])
+    # Lipschitz: a step dx moves each rank by at most dx / band.
+    assert np.abs(np.diff(ranks, axis=0)).max() <= (sweep[1] - sweep[0]) / band + 1e-12
+    assert np.allclose(ranks.sum(axis=1), 3.0)  # 0 + 1 + 2, always
+    assert ranks[0, :2].tolist() == [0.0, 1.0] and ranks[-1, :2].tolist() == [1.0, 0.0]
+
+
+def _found(u):
+    return _Found(TYPE1, np.asarray(u, dtype=float), np.zeros(7), True, False)
+
+
+def test_a_clusters_eigenvalues_follow_the_inverse_inertia_continuously():
+    # Two unit directions in the (x, y) plane turning through each other's
+    # inverse inertia (Lambda^-1 = diag(1, 2, ...) x 0.01): their eigenvalues
+    # swap, continuously, and outside the band each has its rank's.
+    Lambda_inv = np.diag([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]) * 0.01
+    eigs = [0.002, 0.006]
+    band = 0.001
+    lams = []
+    for a in np.linspace(0.0, np.pi / 2, 2001):
+        f = [
+            _found([np.cos(a), np.sin(a), 0, 0, 0, 0]),
+            _found([-np.sin(a), np.cos(a), 0, 0, 0, 0]),
+        ]
+        match_cluster_eigenvalues(f, eigs, Lambda_inv, band)
+        lams.append([f[0].eig, f[1].eig])
+    lams = np.array(lams)
+    assert lams[0].tolist() == [0.002, 0.006]  # f0 along x: less inertia
+    assert lams[-1].tolist() == [0.006, 0.002]
+    assert np.allclose(lams.sum(axis=1), 0.008)
+    # d(u^T Lambda^-1 u) / da is at most 0.01 here, so a step of the angle
+    # moves a rank by at most 0.01 da / band and a lambda by that x 0.004.
+    da = np.pi / 2 / 2000
+    assert np.abs(np.diff(lams, axis=0)).max() <= 0.01 * da / band * 0.004 + 1e-15
+
+
+def test_a_lone_direction_and_extra_zero_cluster_directions_get_their_eigenvalues():
+    Lambda_inv = np.diag([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]) * 0.01
+    lone = [_found([0, 1, 0, 0, 0, 0])]
+    match_cluster_eigenvalues(lone, [0.004], Lambda_inv, 0.001)
+    assert lone[0].eig == 0.004
+    # Three directions for two eigenvalues (a zero cluster with a kernel
+    # direction): the extra rank takes the largest eigenvalue.
+    three = [_found(np.eye(6)[k]) for k in (2, 0, 1)]
+    match_cluster_eigenvalues(three, [0.005, 0.001], Lambda_inv, 0.001)
+    assert [f.eig for f in three] == [0.005, 0.001, 0.005]

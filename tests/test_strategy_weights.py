@@ -176,12 +176,22 @@ def test_rank_weights_are_nan_beyond_the_count_and_per_rank():
     assert np.all(np.isnan(rank_weights(eig, 0, previous, LAMBDA_MIN, WP, DT)))
 
 
-def test_weight_of_takes_the_rank_with_the_nearest_eigenvalue():
+def test_weight_of_is_the_ranks_weight_at_its_eigenvalue_and_linear_between():
     eig = np.array([0.001, 0.03, 0.2, 0.3, 0.5, 1.0])
     weights = np.array([1.0, 0.4, np.nan, np.nan, np.nan, np.nan])
-    assert weight_of(weights, eig, 0.0011) == 1.0
-    assert weight_of(weights, eig, 0.029) == 0.4
+    assert weight_of(weights, eig, 0.001) == 1.0
+    assert weight_of(weights, eig, 0.03) == 0.4
     assert weight_of(weights, eig, 0.2) == 0.0  # not singular: no strategy
+    # Between two ranks (a degenerate cluster's direction): linear in lambda.
+    assert weight_of(weights, eig, 0.0155) == pytest.approx(0.7, abs=1e-12)
+    assert weight_of(weights, eig, 0.115) == pytest.approx(0.2, abs=1e-12)
+    assert weight_of(weights, eig, 0.0) == 1.0  # below the first: the first's
+    # Continuous: a sweep of lambda moves the weight by at most the slope
+    # of the steepest interval times the sweep step.
+    sweep = np.linspace(0.0, 1.2, 12001)
+    w = np.array([weight_of(weights, eig, x) for x in sweep])
+    slope = max(0.6 / 0.029, 0.4 / 0.17)
+    assert np.abs(np.diff(w)).max() <= slope * (sweep[1] - sweep[0]) + 1e-12
 
 
 @pytest.mark.parametrize("field", [f.name for f in dataclasses.fields(WeightParams)])

@@ -336,6 +336,20 @@ def wait_for_lines(path: Path, count: int, process, timeout: float = 120.0) -> N
         time.sleep(0.02)
 
 
+def stopped_with_resume_command(stderr: str, journal: Path, trials: int, argv):
+    """Checks what a stopped ``singularity-osc campaign`` printed: the runs
+    its journal holds and the command that resumes it; returns (runs done,
+    that command)."""
+    done = len(journal_lines(journal)) - 1
+    first, command = stderr.strip().splitlines()
+    assert first == (
+        f"singularity-osc campaign: interrupted; {done} of {trials} runs done, "
+        f"kept in {journal}; resume with:"
+    )
+    assert shlex.split(command) == ["singularity-osc", *argv, "--resume"]
+    return done, command
+
+
 def test_interrupted_campaign_resumes_to_the_uninterrupted_summary(tmp_path):
     seed, trials, duration = 2, 24, 0.3
     out = tmp_path / "c.json"
@@ -353,14 +367,8 @@ def test_interrupted_campaign_resumes_to_the_uninterrupted_summary(tmp_path):
     stdout, stderr = process.communicate(timeout=60)
     assert process.returncode == 130, stderr
     assert stdout == "" and not out.exists()
-    done = len(journal_lines(journal)) - 1
+    done, command = stopped_with_resume_command(stderr, journal, trials, argv)
     assert 3 <= done < trials
-    first, command = stderr.strip().splitlines()
-    assert first == (
-        f"singularity-osc campaign: interrupted; {done} of {trials} runs done, "
-        f"kept in {journal}; resume with:"
-    )
-    assert shlex.split(command) == ["singularity-osc", *argv, "--resume"]
 
     resumed = subprocess.run(
         [*CLI, *shlex.split(command)[1:]], capture_output=True, text=True, timeout=300
@@ -403,14 +411,8 @@ def test_sigterm_stops_the_command_as_ctrl_c_does(tmp_path):
     stdout, stderr = process.communicate(timeout=60)
     assert process.returncode == 143, stderr
     assert stdout == "" and not out.exists()
-    done = len(journal_lines(journal)) - 1
+    done, _ = stopped_with_resume_command(stderr, journal, trials, argv)
     assert 2 <= done < trials
-    first, command = stderr.strip().splitlines()
-    assert first == (
-        f"singularity-osc campaign: interrupted; {done} of {trials} runs done, "
-        f"kept in {journal}; resume with:"
-    )
-    assert shlex.split(command) == ["singularity-osc", *argv, "--resume"]
     _, alive = psutil.wait_procs(workers, timeout=10)
     assert alive == []
 
